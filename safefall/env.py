@@ -1,0 +1,325 @@
+"""``FallEnv``: N independent falls of the exoskeleton humanoid stepped together, as a TorchRL env.
+
+The env joins the physics (``safefall.model``) and the task: initial fall states
+(``safefall.falls``), the reward terms (``safefall.reward``) and impact measurement
+(``safefall.impacts``). What the thesis layers on top (action low-pass filter, observation
+assembly, mass randomisation, input noise) lives in ``safefall.transforms``.
+
+* Batched from the start: ``batch_size=[N]``, one ``MjModel``/``MjData`` pair per fall (mass and
+  spring references are model fields and differ per fall). Partial resets via ``"_reset"``.
+* One control step = ``substeps`` physics steps of ``1 / (control_hz * substeps)`` s each:
+  100 Hz x 2 (5 ms) in training, 1000 Hz x 1 (1 ms) for the test cases (section 4.2).
+* Episodes last ``episode_s`` (2 s, section 4.1.2) and end *truncated*; nothing terminates a fall
+  early, so ``terminated`` is always False.
+* ``actuation="motors"``: the 8 motors, torque = gear x action. ``actuation="locked"``: the state
+  of the art baseline, the motors removed and the actuated joints held at their initial pose by
+  75 Nm/rad and 2.5 Nms/rad (section 4.2); actions are ignored.
+* Randomness comes only from ``self.rng`` (numpy), seeded in ``_set_seed``; transforms that
+  randomise draw from it too.
+
+Observations are read after each control step: joint angles and velocities are current; the IMU
+readings are MuJoCo's sensors from the last physics step's forward pass (one physics step old,
+as with ``mj_step``); ``actuator_torque`` is the torque applied during that step.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Sequence
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from safefall import reward as R
+from safefall.falls import FallSource, FallSpec
+from safefall.impacts import ImpactRecorder
+from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid,
+                            PhysicsOptions, load_model)
+
+ACTUATIONS = ("motors", "locked")
+#: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
+POLICY_OBSERVATION_KEYS: tuple[str, ...] = (
+    "actuator_pos", "actuator_vel", "actuator_torque", "mass",
+    "imu_accel", "imu_gyro", "imu_velocity", "imu_gravity",
+)
+
+
+class SimulationUnstableError(RuntimeError):
+    """MuJoCo diverged (non-finite state or a bad-acceleration warning)."""
+
+
+class FallEnv(EnvBase):
+    """Batched safe-fall environment; see the module docstring for its conventions."""
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        falls: FallSource,
+        num_envs: int = 1,
+        *,
+        control_hz: float = 100.0,
+        substeps: int = 2,
+        episode_s: float = 2.0,
+        physics: PhysicsOptions | None = None,
+        reward_weights: R.RewardWeights | None = None,
+        actuation: str = "motors",
+        locked_stiffness: float = 75.0,
+        locked_damping: float = 2.5,
+        pelvis_height_m: float = 0.87,
+        contact_force_threshold_n: float = 1.0,
+        seed: int | None = None,
+        device: str | torch.device = "cpu",
+    ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs <= 0:
+            raise ValueError(f"num_envs (N, the number of parallel falls) must be a positive integer, got {num_envs!r}")
+        if control_hz <= 0:
+            raise ValueError(f"control_hz must be positive, got {control_hz}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if episode_s <= 0:
+            raise ValueError(f"episode_s must be positive, got {episode_s}")
+        if actuation not in ACTUATIONS:
+            raise ValueError(f"unknown actuation {actuation!r}; valid choices: {list(ACTUATIONS)}")
+        super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
+        self.num_envs = int(num_envs)
+        self.falls = falls
+        self.control_hz = float(control_hz)
+        self.substeps = int(substeps)
+        self.control_dt = 1.0 / self.control_hz
+        self.max_steps = int(round(episode_s * self.control_hz))
+        self.actuation = actuation
+        self.locked_stiffness = locked_stiffness
+        self.locked_damping = locked_damping
+        self.pelvis_height_m = pelvis_height_m
+        self.weights = reward_weights or R.RewardWeights()
+        base_options = physics or PhysicsOptions()
+        timestep = self.control_dt / self.substeps
+        self.physics = PhysicsOptions(**{**base_options.__dict__, "timestep_s": timestep})
+        base = load_model(self.physics)
+        self.humanoid = Humanoid(base)
+        h = self.humanoid
+        if actuation == "locked":
+            base.jnt_stiffness[h.actuated_jnt] = locked_stiffness
+            base.dof_damping[h.actuated_dof] = locked_damping
+        self._base_mass = base.body_mass.copy()
+        self._base_inertia = base.body_inertia.copy()
+        self.models = [copy.copy(base) for _ in range(self.num_envs)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self.impacts = ImpactRecorder(self.num_envs, contact_force_threshold_n)
+        self.current_falls: list[FallSpec | None] = [None] * self.num_envs
+        n = self.num_envs
+        self._step_count = np.zeros(n, dtype=np.int64)
+        self._p_prev = np.zeros(n)
+        self._head_prev = np.zeros(n)
+        self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
+        self._force_buf = np.zeros(6)
+        self._vel_buf = np.zeros(6)
+        self._make_specs()
+        self.rng = np.random.default_rng(seed)
+        if seed is not None:
+            self.set_seed(seed)
+
+    # ---- specs -------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        n, a, p, i3 = self.num_envs, len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
+        f = lambda *s: Unbounded(shape=(n, *s), dtype=torch.float32, device=self.device)  # noqa: E731
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, a), dtype=torch.float32, device=self.device)
+        self.observation_spec = Composite(
+            actuator_pos=f(a), actuator_vel=f(a), actuator_torque=f(a), mass=f(1),
+            imu_accel=f(i3), imu_gyro=f(i3), imu_velocity=f(i3), imu_gravity=f(i3),
+            time=f(1), head_height=f(1),
+            reward_future=f(1), reward_immediate=f(1),
+            reward_terms=Composite({t: f(1) for t in R.TERMS}, shape=(n,), device=self.device),
+            impacts=Composite(
+                max_force=f(p), impact_velocity=f(p),
+                hit=Binary(n=p, shape=(n, p), dtype=torch.bool, device=self.device),
+                shape=(n,), device=self.device),
+            shape=(n,), device=self.device,
+        )
+        self.reward_spec = f(1)
+        done = lambda: Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
+        self.done_spec = Composite(done=done(), terminated=done(), truncated=done(), shape=(n,), device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    # ---- public methods transforms may call ------------------------------------------------
+    def set_total_mass(self, mass_kg: Sequence[float] | np.ndarray, envs: Sequence[int] | np.ndarray) -> None:
+        """Scale every body's mass and inertia of the given falls to a total mass (mj_setTotalmass)."""
+        for i, mass in zip(np.asarray(envs).reshape(-1), np.asarray(mass_kg, dtype=float).reshape(-1)):
+            if not mass > 0:
+                raise ValueError(f"total mass must be positive, got {mass} kg for fall {i}")
+            m = self.models[i]
+            m.body_mass[:] = self._base_mass
+            m.body_inertia[:] = self._base_inertia
+            mujoco.mj_setTotalmass(m, float(mass))
+
+    def total_mass(self) -> np.ndarray:
+        return np.array([mujoco.mj_getTotalmass(m) for m in self.models])
+
+    # ---- reset -------------------------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy()
+        else:
+            mask = np.ones(self.num_envs, dtype=bool)
+        envs = np.flatnonzero(mask)
+        specs = self.falls.sample(self.rng, len(envs), envs)
+        for i, spec in zip(envs, specs):
+            self._reset_one(int(i), spec)
+        self.impacts.reset(envs)
+        obs = self._observe(np.zeros((self.num_envs, len(ACTUATED_JOINTS))), np.zeros(self.num_envs),
+                            np.zeros(self.num_envs))
+        done = torch.zeros((self.num_envs, 1), dtype=torch.bool, device=self.device)
+        obs.update({"done": done, "terminated": done.clone(), "truncated": done.clone()})
+        return obs
+
+    def _reset_one(self, i: int, spec: FallSpec) -> None:
+        """Set fall i's initial state from its FallSpec (section 4.1.2, reference-facts)."""
+        m, d, h = self.models[i], self.datas[i], self.humanoid
+        self.current_falls[i] = spec
+        m.body_mass[:] = self._base_mass
+        m.body_inertia[:] = self._base_inertia
+        mujoco.mj_setTotalmass(m, spec.mass_kg)
+        mujoco.mj_resetData(m, d)
+        phi, tilt = np.radians(spec.direction_deg), np.radians(spec.tilt_deg)
+        direction = np.array([np.cos(phi), np.sin(phi), 0.0])
+        axis = np.array([-np.sin(phi), np.cos(phi), 0.0])  # z x direction: rotating about it tilts +z toward the fall
+        d.qpos[0:3] = (0.0, 0.0, self.pelvis_height_m * np.cos(0.75 * tilt))
+        d.qpos[3:7] = np.concatenate([[np.cos(tilt / 2)], np.sin(tilt / 2) * axis])
+        for joint, deg in spec.arms.items():
+            d.qpos[h.qpos_address(joint)] = np.radians(deg)
+        lo, hi = m.jnt_range[h.hinge_jnt].T
+        adr = m.jnt_qposadr[h.hinge_jnt]
+        d.qpos[adr] = np.clip(d.qpos[adr], lo, hi)  # legs at zero, clipped into range (knee <= -2 deg)
+        d.qvel[0:3] = spec.velocity_mps * direction
+        d.qvel[3:6] = spec.angular_velocity_radps * axis  # body frame == world frame for the rotation axis
+        if spec.jitter > 0:
+            j = spec.jitter
+            d.qpos[0:3] += self.rng.uniform(-j, j, 3)
+            d.qpos[adr] += self.rng.uniform(-j, j, len(adr))
+            d.qvel[:] += self.rng.uniform(-j, j, m.nv)
+        # spring references: co-contracted joints (and locked actuated joints) hold their initial pose
+        m.qpos_spring[h.cocontracted_qpos] = d.qpos[h.cocontracted_qpos]
+        m.qpos_spring[h.actuated_qpos] = d.qpos[h.actuated_qpos] if self.actuation == "locked" else 0.0
+        self._q0_actuated[i] = d.qpos[h.actuated_qpos]
+        mujoco.mj_forward(m, d)
+        self._step_count[i] = 0
+        self._p_prev[i] = h.weighted_com_height(d)
+        self._head_prev[i] = h.head_height(d)
+
+    # ---- step --------------------------------------------------------------------------------
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").detach().reshape(self.num_envs, -1).cpu().numpy().astype(np.float64)
+        action = np.clip(action, -1.0, 1.0)
+        weighted_force = np.zeros(self.num_envs)
+        for i in range(self.num_envs):
+            weighted_force[i] = self._advance(i, action[i])
+        self._step_count += 1
+        return self._observe(action, weighted_force, self._step_count >= self.max_steps, step=True)
+
+    def _advance(self, i: int, action: np.ndarray) -> float:
+        """Run one control step of fall i; record impacts; return the peak Table-2-weighted floor force."""
+        m, d, h = self.models[i], self.datas[i], self.humanoid
+        d.ctrl[:] = action if self.actuation == "motors" else 0.0
+        peak = 0.0
+        w = h.impact_weights
+        for _ in range(self.substeps):
+            mujoco.mj_step1(m, d)
+            approach = self._approach_speeds(i)
+            mujoco.mj_step2(m, d)
+            total = 0.0
+            for _, part, _, force in h.floor_contacts(d, self._force_buf):
+                total += w[part] * force
+                self.impacts.record(i, part, force, approach.get(part, 0.0), d.time - m.opt.timestep)
+            peak = max(peak, total)
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qpos).all():
+                spec = self.current_falls[i]
+                raise SimulationUnstableError(
+                    f"MuJoCo became unstable in fall {i} ({spec.name if spec else '?'}) at t = {d.time:.4f} s "
+                    f"with timestep {m.opt.timestep * 1e3:.2f} ms; fall: {spec.to_dict() if spec else None}. "
+                    "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
+        return peak
+
+    def _approach_speeds(self, i: int) -> dict[int, float]:
+        """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
+        m, d, h = self.models[i], self.datas[i], self.humanoid
+        out: dict[int, float] = {}
+        hit = self.impacts.hit[i]
+        contact = d.contact
+        for c in range(d.ncon):
+            g1, g2 = contact.geom1[c], contact.geom2[c]
+            other = g2 if g1 == h.floor_geom else g1 if g2 == h.floor_geom else -1
+            if other < 0:
+                continue
+            part = h.geom_part[other]
+            if part < 0 or hit[part]:
+                continue
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, other, self._vel_buf, 0)
+            ang, lin = self._vel_buf[:3], self._vel_buf[3:]
+            v = lin + np.cross(ang, contact.pos[c] - d.geom_xpos[other])
+            out[int(part)] = max(out.get(int(part), 0.0), float(-v[2]))
+        return out
+
+    # ---- observation -----------------------------------------------------------------------------
+    def _observe(self, action: np.ndarray, weighted_force: np.ndarray, truncated, step: bool = False) -> TensorDict:
+        n, h = self.num_envs, self.humanoid
+        a, i3 = len(ACTUATED_JOINTS), 3 * len(IMU_SITES)
+        pos, vel, torque = np.empty((n, a)), np.empty((n, a)), np.empty((n, a))
+        accel, gyro, velo, grav = (np.empty((n, i3)) for _ in range(4))
+        mass, time, p, head = (np.empty(n) for _ in range(4))
+        for i in range(n):
+            m, d = self.models[i], self.datas[i]
+            pos[i] = d.qpos[h.actuated_qpos]
+            vel[i] = d.qvel[h.actuated_dof]
+            if self.actuation == "motors":
+                torque[i] = d.actuator_force
+            else:
+                torque[i] = -self.locked_stiffness * (pos[i] - self._q0_actuated[i]) - self.locked_damping * vel[i]
+            s = d.sensordata
+            accel[i] = s[h.sensor_slices["accel"]]
+            gyro[i] = s[h.sensor_slices["gyro"]]
+            velo[i] = s[h.sensor_slices["velocity"]]
+            grav[i] = h.imu_gravity(d)
+            mass[i] = self.models[i].body_subtreemass[0]
+            time[i] = d.time
+            p[i] = h.weighted_com_height(d)
+            head[i] = h.head_height(d)
+        w, dt = self.weights, self.control_dt
+        terms = {
+            "impact": R.body_impact(weighted_force, w),
+            "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else np.zeros(n),
+            "head": R.head_risk(head, self._head_prev, dt, w) if step else np.zeros(n),
+            "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else np.zeros(n),
+        }
+        self._p_prev, self._head_prev = p, head
+        future = sum(terms[t] for t in R.FUTURE_TERMS)
+        immediate = sum(terms[t] for t in R.IMMEDIATE_TERMS)
+        t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device)  # noqa: E731
+        col = lambda x: t(x).reshape(n, 1)  # noqa: E731
+        out = TensorDict(
+            {
+                "actuator_pos": t(pos), "actuator_vel": t(vel), "actuator_torque": t(torque), "mass": col(mass),
+                "imu_accel": t(accel), "imu_gyro": t(gyro), "imu_velocity": t(velo), "imu_gravity": t(grav),
+                "time": col(time), "head_height": col(head),
+                "reward_future": col(future), "reward_immediate": col(immediate),
+                "reward_terms": TensorDict({k: col(v) for k, v in terms.items()}, batch_size=[n]),
+                "impacts": TensorDict({
+                    "max_force": t(self.impacts.max_force), "impact_velocity": t(self.impacts.impact_velocity),
+                    "hit": torch.as_tensor(self.impacts.hit.copy(), device=self.device)}, batch_size=[n]),
+            },
+            batch_size=[n], device=self.device,
+        )
+        if step:
+            trunc = torch.as_tensor(np.asarray(truncated).reshape(n, 1), device=self.device)
+            out.update({"reward": col(future + immediate), "done": trunc, "terminated": torch.zeros_like(trunc),
+                        "truncated": trunc.clone()})
+        return out
+
+
+COCONTRACTED = COCONTRACTED_JOINTS  # re-export for readers of env-level code

@@ -1,0 +1,125 @@
+"""Evaluate a controller on the nine test cases (section 4.2) or on falls from a file.
+
+All falls run together as one batched env at the test rate (1 kHz, 1 ms physics step). The
+result is the ``results.json`` of the run directory:
+
+    {"controller", "direction", "control_hz", "seed",
+     "cases": {"T0": {"head_hit", "bodies": {part: {"hit", "max_force_N", "impact_velocity_mps",
+                                                    "first_contact_s"}},
+                      "categories": {category: {same keys}}, "fall": {FallSpec}}, ...},
+     "summary": {"head_hits", "max_head_impact_velocity_mps", "cases"}}
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import step_mdp
+
+from safefall.config import fall_ranges
+from safefall.factory import make_environment, zero_policy
+from safefall.falls import FallSpec, FixedFalls, load_falls, test_cases
+from safefall.impacts import summarise
+
+Policy = Callable[[TensorDictBase], TensorDictBase]
+
+
+@dataclass
+class Controller:
+    """What drives the exoskeleton joints: an env actuation mode and a policy on its observations."""
+
+    name: str
+    actuation: str  # "motors" or "locked" (FallEnv)
+    policy: Policy
+    stiffness: float = 75.0
+    damping: float = 2.5
+
+
+def make_controller(cfg: Any) -> Controller:
+    """``locked``: the state of the art (PD hold of the initial pose, actuation removed);
+    ``freed``: the joints left free (zero motor torque)."""
+    if cfg.name == "locked":
+        return Controller("locked", "locked", zero_policy, float(cfg.stiffness), float(cfg.damping))
+    if cfg.name == "freed":
+        return Controller("freed", "motors", zero_policy)
+    raise ValueError(f"unknown controller {cfg.name!r}; valid choices: ['freed', 'locked']")
+
+
+def evaluation_falls(cfg: Any) -> list[FallSpec]:
+    """The nine test cases of ``cfg.direction`` or, with ``cases=FILE``, the falls in that file."""
+    if cfg.get("cases"):
+        return load_falls(cfg.cases)
+    return test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
+
+
+@torch.no_grad()
+def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, control_hz: float,
+              substeps: int, seed: int, device: str = "cpu") -> dict[str, dict[str, Any]]:
+    """Run every fall to the end of its episode in one batched env; return each case's impacts."""
+    env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
+                           substeps=substeps, actuation=controller.actuation,
+                           locked_stiffness=controller.stiffness, locked_damping=controller.damping,
+                           randomise_mass=False, seed=seed, device=device)
+    td = env.reset()
+    for _ in range(env.base_env.max_steps):
+        td = step_mdp(env.step(controller.policy(td)))
+    rec = env.base_env.impacts
+    cases = {}
+    for i, fall in enumerate(falls):
+        case = summarise(rec.max_force[i], rec.impact_velocity[i], rec.hit[i], rec.first_contact_s[i])
+        case["fall"] = fall.to_dict()
+        cases[fall.name] = case
+    env.close()
+    return cases
+
+
+def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    head_v = [c["bodies"]["head"]["impact_velocity_mps"] for c in cases.values() if c["head_hit"]]
+    return {"cases": len(cases), "head_hits": sum(c["head_hit"] for c in cases.values()),
+            "max_head_impact_velocity_mps": max(head_v) if head_v else None}
+
+
+def evaluate(cfg: Any, controller: Controller | None = None) -> dict[str, Any]:
+    """The nine-case (or file) evaluation of ``cfg.controller`` as the results.json dict."""
+    controller = controller or make_controller(cfg.controller)
+    falls = evaluation_falls(cfg)
+    cases = run_falls(cfg.env, controller, falls, control_hz=cfg.task.control_hz, substeps=cfg.task.substeps,
+                      seed=cfg.seed, device=cfg.device)
+    return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
+            "seed": int(cfg.seed), "cases": cases, "summary": summary(cases)}
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write then rename, so a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2)
+    os.replace(tmp, path)
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """A terminal table: per case, head hit and impact velocity, and the max force per category."""
+    def v(x):
+        return "   -" if x is None else f"{x:4.2f}"
+    head = (f"{'case':6s} {'head':>5s} {'head v':>7s} {'head F':>8s} {'torso/waist F':>14s} "
+            f"{'pelvis/thigh/u.arm F':>21s} {'shin/knee/l.arm F':>18s}")
+    lines = [f"controller={results['controller']} direction={results['direction']} "
+             f"control={results['control_hz']:g} Hz", head, "-" * len(head)]
+    for name, c in results["cases"].items():
+        cat = c["categories"]
+        lines.append(f"{name:6s} {'HIT' if c['head_hit'] else 'no':>5s} {v(c['bodies']['head']['impact_velocity_mps']):>7s} "
+                     f"{cat['head']['max_force_N']:8.0f} {cat['torso_waist']['max_force_N']:14.0f} "
+                     f"{cat['pelvis_thighs_upper_arms']['max_force_N']:21.0f} "
+                     f"{cat['shins_knees_lower_arms']['max_force_N']:18.0f}")
+    s = results["summary"]
+    lines.append(f"head hits: {s['head_hits']} of {s['cases']}; max head impact velocity: "
+                 f"{v(s['max_head_impact_velocity_mps']).strip()} m/s (velocity toward the floor, forces in N)")
+    return "\n".join(lines)

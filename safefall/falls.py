@@ -1,0 +1,266 @@
+"""Fall scenarios: the initial state of a fall (section 4.1.2), the training sampler, the nine
+test cases of section 4.2, and user falls from a YAML/JSON file.
+
+A :class:`FallSpec` is the task half of an episode's initial state. Angles are in degrees where a
+human writes them (direction, tilt, arm pose); the environment converts. The fall *direction* is
+the angle in the horizontal plane from the pilot's forward axis (+x), counter-clockwise seen from
+above, so +90 deg falls to the pilot's left. Forward falls are 0 +- 15 deg, backward 180 +- 15 deg.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Protocol
+
+import numpy as np
+import yaml
+
+from safefall.model import COCONTRACTED_JOINTS, joint_ranges_deg
+
+#: Fall axis per trained direction (section 4.1.2, item 1).
+DIRECTIONS: dict[str, float] = {"forward": 0.0, "backward": 180.0}
+#: Names of the nine test cases, in the order of the thesis's figures (section 4.2).
+TEST_CASE_NAMES: tuple[str, ...] = ("T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB")
+ARM_POSES: tuple[str, ...] = ("mid", "side", "back")
+
+
+@dataclass(frozen=True)
+class FallRanges:
+    """The training distribution of section 4.1.2 (items 1-4); test cases use its ends and middles."""
+
+    direction_halfwidth_deg: float = 15.0
+    tilt_deg: tuple[float, float] = (5.0, 15.0)
+    velocity_mps: tuple[float, float] = (0.3, 0.5)
+    angular_velocity_radps: tuple[float, float] = (0.6, 1.0)
+    mass_kg: tuple[float, float] = (70.0, 90.0)
+    #: uniform jitter on every initial position and velocity of a training fall (reference-facts)
+    jitter: float = 0.01
+
+
+@dataclass(frozen=True)
+class FallSpec:
+    """One fall's initial state.
+
+    ``arms`` maps each co-contracted joint (abdomen, shoulders, elbows) to its initial angle in
+    degrees; that angle is also its spring reference for the whole fall (section 4.1.2, item 3).
+    ``jitter`` is the amplitude of the uniform noise the environment adds to every initial
+    position and velocity (0 for test cases).
+    """
+
+    name: str
+    direction_deg: float
+    tilt_deg: float
+    velocity_mps: float
+    angular_velocity_radps: float
+    mass_kg: float
+    arms: Mapping[str, float] = field(default_factory=dict)
+    jitter: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.tilt_deg < 90.0:
+            raise ValueError(f"fall {self.name!r}: tilt_deg must be in [0, 90), got {self.tilt_deg}")
+        if self.mass_kg <= 0:
+            raise ValueError(f"fall {self.name!r}: mass_kg must be positive, got {self.mass_kg}")
+        if self.jitter < 0:
+            raise ValueError(f"fall {self.name!r}: jitter must be >= 0, got {self.jitter}")
+        unknown = set(self.arms) - set(COCONTRACTED_JOINTS)
+        if unknown:
+            raise ValueError(f"fall {self.name!r}: arms names unknown joints {sorted(unknown)}; "
+                             f"valid: {list(COCONTRACTED_JOINTS)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "direction_deg": self.direction_deg, "tilt_deg": self.tilt_deg,
+                "velocity_mps": self.velocity_mps, "angular_velocity_radps": self.angular_velocity_radps,
+                "mass_kg": self.mass_kg, "arms": dict(self.arms), "jitter": self.jitter}
+
+
+def direction_axis(direction: str) -> float:
+    """The fall axis of a trained direction, with a clear error for anything else."""
+    try:
+        return DIRECTIONS[direction]
+    except KeyError:
+        raise ValueError(f"unknown direction {direction!r}; valid choices: {sorted(DIRECTIONS)}") from None
+
+
+def arm_pose(pose: str) -> dict[str, float]:
+    """Upper-body joint angles (deg) of a named pose: ``mid`` (T0: middle of every range),
+    ``side`` (T_AS, arms at the sides) or ``back`` (T_AB, arms aimed backwards); reference-facts."""
+    ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
+    mid = {j: 0.5 * (lo + hi) for j, (lo, hi) in ranges.items()}
+    if pose == "mid":
+        return mid
+    if pose == "side":
+        arms = {"shoulder1_right": 50.0, "shoulder2_right": -30.0, "shoulder1_left": -50.0, "shoulder2_left": 30.0}
+    elif pose == "back":
+        arms = {"shoulder1_right": -85.0, "shoulder2_right": -85.0, "shoulder1_left": 85.0, "shoulder2_left": 85.0}
+    else:
+        raise ValueError(f"unknown arm pose {pose!r}; valid choices: {list(ARM_POSES)} or a mapping joint -> degrees")
+    return {**mid, **arms, "elbow_right": -90.0, "elbow_left": -90.0}
+
+
+def test_cases(direction: str, ranges: FallRanges = FallRanges()) -> list[FallSpec]:
+    """The nine test cases of section 4.2 for a direction; each changes one feature of T0.
+
+    T0 is the middle of every training range at 80 kg. T_L / T_R turn the fall direction by the
+    full half-width toward the pilot's left / right (counter-clockwise / clockwise seen from
+    above for a forward fall; for a backward fall "left" is the pilot's left, i.e. 180 - 15 deg).
+    """
+    axis = direction_axis(direction)
+    mid = lambda r: 0.5 * (r[0] + r[1])  # noqa: E731
+    t0 = FallSpec("T0", axis, mid(ranges.tilt_deg), mid(ranges.velocity_mps),
+                  mid(ranges.angular_velocity_radps), mid(ranges.mass_kg), arm_pose("mid"))
+    # the pilot's left is +y; a backward fall reaches it by turning clockwise from 180 deg
+    left = ranges.direction_halfwidth_deg if direction == "forward" else -ranges.direction_halfwidth_deg
+    soft = dict(tilt_deg=ranges.tilt_deg[0], velocity_mps=ranges.velocity_mps[0],
+                angular_velocity_radps=ranges.angular_velocity_radps[0])
+    hard = dict(tilt_deg=ranges.tilt_deg[1], velocity_mps=ranges.velocity_mps[1],
+                angular_velocity_radps=ranges.angular_velocity_radps[1])
+    return [
+        t0,
+        replace(t0, name="T_M-", mass_kg=ranges.mass_kg[0]),
+        replace(t0, name="T_M+", mass_kg=ranges.mass_kg[1]),
+        replace(t0, name="T_F-", **soft),
+        replace(t0, name="T_F+", **hard),
+        replace(t0, name="T_L", direction_deg=axis + left),
+        replace(t0, name="T_R", direction_deg=axis - left),
+        replace(t0, name="T_AS", arms=arm_pose("side")),
+        replace(t0, name="T_AB", arms=arm_pose("back")),
+    ]
+
+
+class FallSource(Protocol):
+    """Where an environment takes the fall of each episode from."""
+
+    def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray) -> list[FallSpec]:
+        """``count`` falls for the batch slots ``slots`` (env indices being reset)."""
+
+
+class FallSampler:
+    """Training falls of one direction (section 4.1.2): uniform over every range, seeded by the
+    generator the environment passes in, so a seed reproduces the sequence of falls.
+
+    The total mass (item 4) is the middle of its range here: it is drawn at reset by the
+    ``MassRandomisation`` transform, so that it is one switch to turn off and tested on its own.
+    """
+
+    def __init__(self, direction: str, ranges: FallRanges = FallRanges()):
+        self.direction = direction
+        self.axis_deg = direction_axis(direction)
+        self.ranges = ranges
+        self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
+
+    def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray | None = None) -> list[FallSpec]:
+        r = self.ranges
+        out = []
+        for _ in range(count):
+            arms = {j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._arm_ranges.items()}
+            out.append(FallSpec(
+                name=f"{self.direction}_train",
+                direction_deg=float(self.axis_deg + rng.uniform(-r.direction_halfwidth_deg, r.direction_halfwidth_deg)),
+                tilt_deg=float(rng.uniform(*r.tilt_deg)),
+                velocity_mps=float(rng.uniform(*r.velocity_mps)),
+                angular_velocity_radps=float(rng.uniform(*r.angular_velocity_radps)),
+                mass_kg=0.5 * (r.mass_kg[0] + r.mass_kg[1]),
+                arms=arms,
+                jitter=r.jitter,
+            ))
+        return out
+
+
+class FixedFalls:
+    """A fixed list of falls, one per batch slot (test cases, user files, sweeps)."""
+
+    def __init__(self, falls: list[FallSpec]):
+        if not falls:
+            raise ValueError("FixedFalls needs at least one fall")
+        self.falls = list(falls)
+
+    def __len__(self) -> int:
+        return len(self.falls)
+
+    def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray) -> list[FallSpec]:
+        return [self.falls[int(s) % len(self.falls)] for s in slots]
+
+
+# ---- user falls from a file ------------------------------------------------------------------
+_REQUIRED = ("name", "direction_deg", "tilt_deg", "velocity_mps", "angular_velocity_radps", "mass_kg", "arms")
+
+
+class FallFileError(ValueError):
+    """A fall file could not be read; the message names the entry and the key."""
+
+
+def load_falls(path: str | Path) -> list[FallSpec]:
+    """Read user falls from YAML or JSON: a list of entries (or ``{falls: [...]}``) with keys
+    ``name, direction_deg, tilt_deg, velocity_mps, angular_velocity_radps, mass_kg, arms``;
+    ``arms`` is ``mid``, ``side``, ``back`` or a mapping joint name -> degrees (joints not named
+    keep the middle of their range)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FallFileError(f"fall file not found: {path}")
+    text = path.read_text()
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as err:
+        raise FallFileError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {err}") from None
+    if isinstance(data, dict) and "falls" in data:
+        data = data["falls"]
+    if not isinstance(data, list) or not data:
+        raise FallFileError(f"{path}: expected a non-empty list of falls (or a mapping with key 'falls')")
+    falls = [_parse_entry(path, i, entry) for i, entry in enumerate(data)]
+    names = [f.name for f in falls]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise FallFileError(f"{path}: fall names must be unique; repeated: {dup}")
+    return falls
+
+
+def _parse_entry(path: Path, index: int, entry: Any) -> FallSpec:
+    where = f"{path}: entry {index}"
+    if not isinstance(entry, dict):
+        raise FallFileError(f"{where}: expected a mapping with keys {list(_REQUIRED)}, got {type(entry).__name__}")
+    if "name" in entry:
+        where += f" ({entry['name']!r})"
+    missing = [k for k in _REQUIRED if k not in entry]
+    if missing:
+        raise FallFileError(f"{where}: missing key {missing[0]!r} (required: {list(_REQUIRED)})")
+    extra = sorted(set(entry) - set(_REQUIRED))
+    if extra:
+        raise FallFileError(f"{where}: unknown key {extra[0]!r} (valid: {list(_REQUIRED)})")
+    values: dict[str, float] = {}
+    for key in _REQUIRED[1:-1]:
+        v = entry[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise FallFileError(f"{where}: key {key!r} must be a finite number, got {v!r}")
+        values[key] = float(v)
+    limits = {"tilt_deg": (0.0, 90.0), "velocity_mps": (0.0, 10.0), "angular_velocity_radps": (0.0, 20.0),
+              "mass_kg": (20.0, 200.0)}
+    for key, (lo, hi) in limits.items():
+        if not lo <= values[key] < hi:
+            raise FallFileError(f"{where}: key {key!r} = {values[key]} is outside [{lo}, {hi})")
+    arms_raw = entry["arms"]
+    if isinstance(arms_raw, str):
+        try:
+            arms = arm_pose(arms_raw)
+        except ValueError as err:
+            raise FallFileError(f"{where}: key 'arms': {err}") from None
+    elif isinstance(arms_raw, dict):
+        ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
+        arms = arm_pose("mid")
+        for joint, deg in arms_raw.items():
+            if joint not in ranges:
+                raise FallFileError(f"{where}: key 'arms': unknown joint {joint!r}; valid: {list(COCONTRACTED_JOINTS)}")
+            if isinstance(deg, bool) or not isinstance(deg, (int, float)):
+                raise FallFileError(f"{where}: key 'arms': {joint} must be a number of degrees, got {deg!r}")
+            lo, hi = ranges[joint]
+            if not lo - 1e-9 <= deg <= hi + 1e-9:
+                raise FallFileError(f"{where}: key 'arms': {joint} = {deg} deg is outside its range [{lo:g}, {hi:g}]")
+            arms[joint] = float(deg)
+    else:
+        raise FallFileError(f"{where}: key 'arms' must be one of {list(ARM_POSES)} or a mapping joint -> degrees")
+    return FallSpec(name=str(entry["name"]), arms=arms, **values)
+
+
+test_cases.__test__ = False  # a library function, not a pytest test

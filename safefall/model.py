@@ -1,0 +1,253 @@
+"""The exoskeleton humanoid: its MJCF, its loader and the named groups the rest of safefall uses.
+
+This is the *physics* half of the project in the dm_control sense: what the simulator computes.
+Nothing outside this module indexes ``qpos``, ``qvel``, geoms or sensors by number; the
+:class:`Humanoid` layout below turns names from the thesis (Table 4.1, Table 2, section 4.2) into
+MuJoCo addresses once, at load time.
+
+Choices the thesis leaves open (documented in README, "The model"):
+
+* Physics timestep = 1 / (control_hz * substeps): 5 ms (2 substeps at 100 Hz) in training,
+  1 ms at the 1 kHz test rate (reference-facts).
+* Newton solver, 50 iterations, pyramidal friction cone, Euler integrator (reference-facts).
+* Contact softness: the body geoms' values of MuJoCo's humanoid, ``solref = (0.015, 1)`` and
+  ``solimp = (0.9, 0.99, 0.003)``, on every geom, overridable (``env.physics.contact_solref`` /
+  ``contact_solimp``); MuJoCo's own defaults (0.02, 1) / (0.9, 0.95, 0.001) change the locked
+  baseline's head impact velocity by under 0.2 m/s.
+* The "knee" of Table 2 is a 0.07 m sphere on each shin at the knee joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+ASSET_DIR = Path(__file__).parent / "assets"
+DEFAULT_XML = ASSET_DIR / "exo_humanoid.xml"
+
+#: The 8 actuated joints of the Symbitron+ exoskeleton (Table 4.1), in actuator order.
+ACTUATED_JOINTS: tuple[str, ...] = (
+    "hip_x_right", "hip_y_right", "knee_right", "ankle_y_right",
+    "hip_x_left", "hip_y_left", "knee_left", "ankle_y_left",
+)
+#: Joints above the pelvis, modelled as a co-contracting pilot (Table 4.1, section 4.1.2).
+COCONTRACTED_JOINTS: tuple[str, ...] = (
+    "abdomen_x", "abdomen_y", "abdomen_z",
+    "shoulder1_right", "shoulder2_right", "elbow_right",
+    "shoulder1_left", "shoulder2_left", "elbow_left",
+)
+#: Joints nobody controls (hip external/internal rotation, ankle inversion/eversion).
+PASSIVE_JOINTS: tuple[str, ...] = ("hip_z_right", "ankle_x_right", "hip_z_left", "ankle_x_left")
+
+#: IMU sites (section 4.1.4): lower back, upper back, both shins, both wrists.
+IMU_SITES: tuple[str, ...] = (
+    "imu_pelvis", "imu_torso", "imu_shin_right", "imu_shin_left",
+    "imu_lower_arm_right", "imu_lower_arm_left",
+)
+
+
+@dataclass(frozen=True)
+class BodyPart:
+    """One row of Table 2: a body part, the geoms that make its surface, and its reward weights.
+
+    ``impact_weight`` is w_F of Eq. 4.4; ``energy_weight`` is w_E of Eq. 4.5 and applies to the
+    MuJoCo bodies in ``bodies`` (rows marked * in Table 2 share a rigid body with the row above).
+    """
+
+    name: str
+    geoms: tuple[str, ...]
+    bodies: tuple[str, ...]
+    impact_weight: float
+    energy_weight: float
+
+
+#: Table 2, head first, in the order the thesis's bar charts use (Figure 5.3).
+BODY_PARTS: tuple[BodyPart, ...] = (
+    BodyPart("head", ("head",), ("head",), 100.0, 25.0),
+    BodyPart("torso", ("torso",), ("torso",), 20.0, 25.0),
+    BodyPart("upper_waist", ("uwaist",), (), 20.0, 25.0),
+    BodyPart("lower_waist", ("waist_lower",), ("waist_lower",), 20.0, 15.0),
+    BodyPart("pelvis", ("butt",), ("pelvis",), 2.0, 10.0),
+    BodyPart("thigh", ("thigh_right", "thigh_left"), ("thigh_right", "thigh_left"), 10.0, 5.0),
+    BodyPart("upper_arm", ("upper_arm_right", "upper_arm_left"),
+             ("upper_arm_right", "upper_arm_left"), 10.0, 5.0),
+    BodyPart("knee", ("knee_right", "knee_left"), ("shin_right", "shin_left"), 2.0, 3.0),
+    BodyPart("shin", ("shin_right", "shin_left"), (), 5.0, 3.0),
+    BodyPart("lower_arm", ("lower_arm_right", "lower_arm_left"),
+             ("lower_arm_right", "lower_arm_left"), 5.0, 3.0),
+    BodyPart("hand", ("hand_right", "hand_left"), ("hand_right", "hand_left"), 2.0, 3.0),
+    BodyPart("foot", ("foot1_right", "foot2_right", "foot1_left", "foot2_left"),
+             ("foot_right", "foot_left"), 0.1, 0.2),
+)
+PART_NAMES: tuple[str, ...] = tuple(p.name for p in BODY_PARTS)
+
+#: The four impact categories of section 5.1, by consequence of an impact. Feet are in none:
+#: they stand on the floor from the start. Hands count with the lower arms (distal limbs).
+IMPACT_CATEGORIES: dict[str, tuple[str, ...]] = {
+    "head": ("head",),
+    "torso_waist": ("torso", "upper_waist", "lower_waist"),
+    "pelvis_thighs_upper_arms": ("pelvis", "thigh", "upper_arm"),
+    "shins_knees_lower_arms": ("shin", "knee", "lower_arm", "hand"),
+}
+
+
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """What the simulator needs beyond the MJCF; see ``safefall.config.PhysicsConfig``."""
+
+    timestep_s: float = 0.005
+    solver_iterations: int = 50
+    contact_solref: tuple[float, ...] = (0.015, 1.0)
+    contact_solimp: tuple[float, ...] = (0.9, 0.99, 0.003, 0.5, 2.0)
+    cocontraction_stiffness: float = 75.0
+    cocontraction_damping: float = 2.5
+
+
+def load_model(options: PhysicsOptions | None = None, xml_path: Path | str = DEFAULT_XML) -> mujoco.MjModel:
+    """Compile the MJCF and apply the configurable physics (timestep, solver, contact softness)."""
+    options = options or PhysicsOptions()
+    if options.timestep_s <= 0:
+        raise ValueError(f"physics timestep must be positive, got {options.timestep_s} s")
+    path = Path(xml_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"MJCF model not found: {path}")
+    model = mujoco.MjModel.from_xml_path(str(path))
+    model.opt.timestep = options.timestep_s
+    model.opt.iterations = options.solver_iterations
+    solref = np.asarray(options.contact_solref, dtype=float)
+    solimp = np.asarray(options.contact_solimp, dtype=float)
+    if solref.shape != (2,) or solimp.shape != (5,):
+        raise ValueError("contact_solref needs 2 numbers and contact_solimp 5 (MuJoCo's solref/solimp)")
+    model.geom_solref[:] = solref
+    model.geom_solimp[:] = solimp
+    humanoid = Humanoid(model)
+    model.jnt_stiffness[humanoid.cocontracted_jnt] = options.cocontraction_stiffness
+    model.dof_damping[humanoid.cocontracted_dof] = options.cocontraction_damping
+    return model
+
+
+class Humanoid:
+    """Named groups of one compiled model: MuJoCo addresses for every name the thesis uses.
+
+    Built once per model; everything here is an index array, so readers cost one numpy gather.
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+        self.actuated_jnt = np.array([jid(n) for n in ACTUATED_JOINTS])
+        self.cocontracted_jnt = np.array([jid(n) for n in COCONTRACTED_JOINTS])
+        self.actuated_qpos = model.jnt_qposadr[self.actuated_jnt]
+        self.actuated_dof = model.jnt_dofadr[self.actuated_jnt]
+        self.cocontracted_qpos = model.jnt_qposadr[self.cocontracted_jnt]
+        self.cocontracted_dof = model.jnt_dofadr[self.cocontracted_jnt]
+        self.hinge_jnt = np.array([j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE])
+        self.floor_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self.head_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "head")
+        # geom id -> Table 2 part index (-1: not a Table 2 part)
+        self.geom_part = np.full(model.ngeom, -1, dtype=np.int64)
+        for i, part in enumerate(BODY_PARTS):
+            for g in part.geoms:
+                gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+                if gid < 0:
+                    raise ValueError(f"Table 2 part {part.name!r} names geom {g!r}, which the model lacks")
+                self.geom_part[gid] = i
+        self.impact_weights = np.array([p.impact_weight for p in BODY_PARTS])
+        # per-MuJoCo-body kinetic-energy weight w_E (Eq. 4.5); bodies not in Table 2 weigh 0
+        self.body_energy_weight = np.zeros(model.nbody)
+        for part in BODY_PARTS:
+            for b in part.bodies:
+                self.body_energy_weight[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b)] = part.energy_weight
+        self.part_bodies = [
+            np.unique([model.geom_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)] for g in p.geoms])
+            for p in BODY_PARTS
+        ]
+        self.gear = model.actuator_gear[:, 0].copy()
+        if model.nu != len(ACTUATED_JOINTS) or not np.array_equal(model.actuator_trnid[:, 0], self.actuated_jnt):
+            raise ValueError("the model's actuators must drive ACTUATED_JOINTS in that order")
+        self.sensor_slices = self._sensor_slices()
+
+    def _sensor_slices(self) -> dict[str, np.ndarray]:
+        """Indices into ``sensordata`` per IMU quantity, each IMU's 3 axes in IMU_SITES order."""
+        m = self.model
+        out = {}
+        for quantity, prefix in (("accel", "accel_"), ("gyro", "gyro_"), ("velocity", "vel_")):
+            idx = []
+            for site in IMU_SITES:
+                sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, prefix + site.removeprefix("imu_"))
+                adr = m.sensor_adr[sid]
+                idx.extend(range(adr, adr + 3))
+            out[quantity] = np.array(idx)
+        self.imu_site = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in IMU_SITES])
+        return out
+
+    @cached_property
+    def joint_ranges(self) -> dict[str, tuple[float, float]]:
+        """Every hinge's range in radians, by joint name."""
+        m = self.model
+        return {m.joint(j).name: (float(m.jnt_range[j, 0]), float(m.jnt_range[j, 1])) for j in self.hinge_jnt}
+
+    def qpos_address(self, joint: str) -> int:
+        return int(self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
+
+    # ---- readers (dm_control style): what the task side may look at --------------------------
+    def head_height(self, data: mujoco.MjData) -> float:
+        return float(data.geom_xpos[self.head_geom, 2])
+
+    def weighted_com_height(self, data: mujoco.MjData) -> float:
+        """p_k of Eq. 4.5: body heights weighted by mass times w_E (mass-scale invariant)."""
+        w = self.model.body_mass * self.body_energy_weight
+        return float(w @ data.xipos[:, 2] / w.sum())
+
+    def part_heights(self, data: mujoco.MjData) -> np.ndarray:
+        """Lowest centre height of each Table 2 part's geoms (m), for plots and evaluation."""
+        z = data.geom_xpos[:, 2]
+        return np.array([min(z[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g)] for g in p.geoms)
+                         for p in BODY_PARTS])
+
+    def imu_gravity(self, data: mujoco.MjData) -> np.ndarray:
+        """Gravity vector in each IMU's frame (m/s^2): R^T g with g = (0, 0, -g)."""
+        g = self.model.opt.gravity[2]
+        return (data.site_xmat[self.imu_site].reshape(-1, 3, 3)[:, 2, :] * g).reshape(-1)
+
+    def floor_contacts(self, data: mujoco.MjData, force_buf: np.ndarray | None = None):
+        """Yield (contact index, part index, normal force N) for every floor contact on a Table 2 part."""
+        buf = np.zeros(6) if force_buf is None else force_buf
+        contact = data.contact
+        for i in range(data.ncon):
+            g1, g2 = contact.geom1[i], contact.geom2[i]
+            if g1 == self.floor_geom:
+                other = g2
+            elif g2 == self.floor_geom:
+                other = g1
+            else:
+                continue
+            part = self.geom_part[other]
+            if part < 0:
+                continue
+            mujoco.mj_contactForce(self.model, data, i, buf)
+            yield i, int(part), int(other), float(buf[0])
+
+
+def joint_ranges_deg(names: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """Ranges in degrees of the named joints of the default model (for fall sampling and validation)."""
+    ranges = _default_humanoid().joint_ranges
+    unknown = [n for n in names if n not in ranges]
+    if unknown:
+        raise KeyError(f"unknown joints {unknown}; valid: {sorted(ranges)}")
+    return {n: (float(np.degrees(ranges[n][0])), float(np.degrees(ranges[n][1]))) for n in names}
+
+
+_DEFAULT: Humanoid | None = None
+
+
+def _default_humanoid() -> Humanoid:
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Humanoid(load_model())
+    return _DEFAULT

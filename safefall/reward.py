@@ -1,0 +1,49 @@
+"""The four reward terms of section 4.1.3 as pure functions of what the environment measured.
+
+Eq. 4.1 treats them differently, so they stay apart: body impact (Eq. 4.4), vertical kinetic
+energy (Eq. 4.5) and head risk (Eq. 4.6) are the *future* part, which the reward rewriting
+spreads back over earlier steps; actuation cost (Eq. 4.7) is the *immediate* part.
+All functions work on numpy arrays batched over the leading axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head")
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation",)
+TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Appendix C, Table 1 (c1..c4) and reference-facts (c_h)."""
+
+    impact: float = 3e-6  # c1, per N of weighted normal contact force (Eq. 4.4)
+    energy: float = 2.0  # c2, vertical kinetic energy of the weighted COM (Eq. 4.5)
+    head: float = 0.2  # c3, head-impact risk (Eq. 4.6)
+    actuation: float = 5e-3  # c4, quadratic actuation cost (Eq. 4.7)
+    head_height_m: float = 0.3  # c_h, height of the head's centre below which risk counts
+
+
+def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Eq. 4.4: R = -c1 * sum_b w_F,b F_c,b; ``weighted_force`` is the sum already weighted by Table 2."""
+    return -w.impact * weighted_force
+
+
+def vertical_energy(p: np.ndarray, p_prev: np.ndarray, dt: float, w: RewardWeights) -> np.ndarray:
+    """Eq. 4.5: R = c2 sign(dp) dp^2 / dt on the weighted COM height p; negative while falling."""
+    dp = p - p_prev
+    return w.energy * np.sign(dp) * dp * dp / dt
+
+
+def head_risk(h: np.ndarray, h_prev: np.ndarray, dt: float, w: RewardWeights) -> np.ndarray:
+    """Eq. 4.6: R = -c3 max(min(h - c_h, 0) * dh/dt, 0): only below c_h and only moving down."""
+    return -w.head * np.maximum(np.minimum(h - w.head_height_m, 0.0) * (h - h_prev) / dt, 0.0)
+
+
+def actuation_cost(action: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Eq. 4.7: R = -c4 sum_m a_m^2 over the motor activation signals (not torques)."""
+    return -w.actuation * np.sum(action * action, axis=-1)

@@ -1,0 +1,141 @@
+"""What the thesis layers on top of the bare fall simulation, one TorchRL ``Transform`` each.
+
+* :class:`ActionLowPass`: the 30 Hz first-order low-pass filter on the motor signal (4.1.2).
+* :class:`ObservationAssembly`: the policy's input vector (4.1.4).
+* :class:`MassRandomisation`: total mass uniform in 70-90 kg at every reset (4.1.2, item 4).
+* :class:`InputNoise`: Gaussian input noise, 2 % of each input's max |value| (Appendix A, Eq. 1).
+
+State that must survive between steps (the filter's last output) lives in the TensorDict and in
+the specs, the way TorchRL's ``StepCounter`` keeps its count, so batched and parallel envs work.
+Randomness is drawn from the base env's generator, so ``env.set_seed`` reproduces it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite
+from torchrl.envs import CatTensors, Transform
+
+from safefall.env import POLICY_OBSERVATION_KEYS
+
+
+def _reset_mask(tensordict: TensorDictBase | None, batch: int, device) -> torch.Tensor:
+    """The envs being reset, shape [N] (all of them when no ``_reset`` entry is given)."""
+    reset = None if tensordict is None else tensordict.get("_reset", None)
+    if reset is None:
+        return torch.ones(batch, dtype=torch.bool, device=device)
+    return reset.reshape(batch)
+
+
+class ActionLowPass(Transform):
+    """First-order low-pass filter on the action sent to the motors, y_k = y_{k-1} + a (u_k - y_{k-1}).
+
+    ``a = 1 - exp(-2 pi f_c / f_control)`` is the exact discretisation of a first-order lag with
+    time constant 1 / (2 pi f_c) held over one control period, so the cut-off is the same at
+    100 Hz and 1 kHz control. The thesis states 30 Hz (section 4.1.2); its code used a 33 ms time
+    constant (4.8 Hz, reference-facts); ``cutoff_hz`` picks. The filter output is reset to zero
+    with the episode. The agent's own (unfiltered) action stays in the TensorDict, which is what
+    SAC must learn from; the base env, and so the actuation cost of Eq. 4.7, sees the filtered one.
+    """
+
+    def __init__(self, cutoff_hz: float, control_hz: float, action_key: str = "action",
+                 state_key: str = "action_filter_state"):
+        if cutoff_hz <= 0 or control_hz <= 0:
+            raise ValueError(f"cutoff_hz and control_hz must be positive, got {cutoff_hz} and {control_hz}")
+        super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key], out_keys_inv=[action_key])
+        self.cutoff_hz = float(cutoff_hz)
+        self.control_hz = float(control_hz)
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * self.cutoff_hz / self.control_hz)
+        self.action_key = action_key
+        self.state_key = state_key
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(self.action_key)
+        prev = tensordict.get(self.state_key, None)
+        if prev is None:
+            prev = torch.zeros_like(action)
+        tensordict.set(self.action_key, prev + self.alpha * (action - prev))
+        return tensordict
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        # ``tensordict`` is the env's input after _inv_call: its action is the filter's new output
+        next_tensordict.set(self.state_key, tensordict.get(self.action_key).clone())
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        spec = self.parent.full_action_spec[self.action_key]
+        reset = _reset_mask(tensordict, spec.shape[0], spec.device)
+        prev = tensordict.get(self.state_key, None) if tensordict is not None else None
+        zeros = spec.zero()
+        state = zeros if prev is None else torch.where(reset.unsqueeze(-1), zeros, prev)
+        tensordict_reset.set(self.state_key, state)
+        return tensordict_reset
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        action = self.parent.full_action_spec[self.action_key]
+        observation_spec[self.state_key] = Bounded(-1.0, 1.0, shape=action.shape, dtype=action.dtype,
+                                                   device=action.device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict
+
+
+class ObservationAssembly(CatTensors):
+    """The policy input of section 4.1.4, concatenated in a fixed order into ``"observation"``:
+    actuator angle, velocity and applied torque (8 each), total mass, and per IMU the
+    accelerometer, gyroscope, velocimeter and gravity vector (6 IMUs x 3 axes each): 97 numbers."""
+
+    def __init__(self, in_keys: Sequence[str] = POLICY_OBSERVATION_KEYS, out_key: str = "observation"):
+        super().__init__(in_keys=list(in_keys), out_key=out_key, del_keys=False, sort=False)
+
+
+class MassRandomisation(Transform):
+    """Draw each reset fall's total mass uniformly from [low, high] kg (section 4.1.2, item 4) and
+    apply it through the env's public ``set_total_mass`` (MuJoCo's ``mj_setTotalmass``)."""
+
+    def __init__(self, low_kg: float = 70.0, high_kg: float = 90.0, mass_key: str = "mass"):
+        if not 0 < low_kg <= high_kg:
+            raise ValueError(f"mass range must satisfy 0 < low <= high, got [{low_kg}, {high_kg}] kg")
+        super().__init__(in_keys=[], out_keys=[])
+        self.low_kg, self.high_kg, self.mass_key = float(low_kg), float(high_kg), mass_key
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        base = self.parent.base_env
+        reset = _reset_mask(tensordict, base.num_envs, base.device)
+        envs = np.flatnonzero(reset.cpu().numpy())
+        masses = base.rng.uniform(self.low_kg, self.high_kg, len(envs))
+        base.set_total_mass(masses, envs)
+        mass = tensordict_reset.get(self.mass_key).clone()
+        mass[torch.as_tensor(envs, dtype=torch.long), 0] = torch.as_tensor(masses, dtype=mass.dtype)
+        tensordict_reset.set(self.mass_key, mass)
+        return tensordict_reset
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict
+
+
+class InputNoise(Transform):
+    """Appendix A, Eq. 1: u_i ~ N(u_i, fraction * max|u_i|) on every policy input, every step.
+
+    ``max_abs`` holds each input's maximum absolute value (see ``safefall.probe``).
+    """
+
+    def __init__(self, max_abs: torch.Tensor, fraction: float = 0.02, in_keys: Sequence[str] = ("observation",)):
+        if fraction < 0:
+            raise ValueError(f"noise fraction must be >= 0, got {fraction}")
+        super().__init__(in_keys=list(in_keys), out_keys=list(in_keys))
+        self.register_buffer("std", fraction * torch.as_tensor(max_abs, dtype=torch.float32).abs())
+        self.fraction = float(fraction)
+
+    def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+        noise = self.parent.base_env.rng.standard_normal(obs.shape)
+        return obs + self.std.to(obs.device) * torch.as_tensor(noise, dtype=obs.dtype, device=obs.device)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
