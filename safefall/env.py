@@ -37,8 +37,7 @@ from torchrl.envs import EnvBase
 from safefall import reward as R
 from safefall.falls import FallSource, FallSpec
 from safefall.impacts import ImpactRecorder
-from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid,
-                            PhysicsOptions, load_model)
+from safefall.model import ACTUATED_JOINTS, BODY_PARTS, IMU_SITES, Humanoid, PhysicsOptions, load_model
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -46,6 +45,11 @@ POLICY_OBSERVATION_KEYS: tuple[str, ...] = (
     "actuator_pos", "actuator_vel", "actuator_torque", "mass",
     "imu_accel", "imu_gyro", "imu_velocity", "imu_gravity",
 )
+
+
+#: MuJoCo's warnings for a diverged state (it then resets the data silently, so we must look).
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                        mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 class SimulationUnstableError(RuntimeError):
@@ -238,7 +242,7 @@ class FallEnv(EnvBase):
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), d.time - m.opt.timestep)
             peak = max(peak, total)
-            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qpos).all():
+            if any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
                 spec = self.current_falls[i]
                 raise SimulationUnstableError(
                     f"MuJoCo became unstable in fall {i} ({spec.name if spec else '?'}) at t = {d.time:.4f} s "
@@ -278,7 +282,7 @@ class FallEnv(EnvBase):
             pos[i] = d.qpos[h.actuated_qpos]
             vel[i] = d.qvel[h.actuated_dof]
             if self.actuation == "motors":
-                torque[i] = d.actuator_force
+                torque[i] = d.qfrc_actuator[h.actuated_dof]  # joint torque = gear x actuator force
             else:
                 torque[i] = -self.locked_stiffness * (pos[i] - self._q0_actuated[i]) - self.locked_damping * vel[i]
             s = d.sensordata
@@ -321,5 +325,3 @@ class FallEnv(EnvBase):
                         "truncated": trunc.clone()})
         return out
 
-
-COCONTRACTED = COCONTRACTED_JOINTS  # re-export for readers of env-level code

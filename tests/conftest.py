@@ -1,0 +1,20 @@
+"""Shared helpers: real MuJoCo, small sizes."""
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from safefall.config import register_configs
+
+ROOT = Path(__file__).resolve().parents[1]
+register_configs()
+
+
+@pytest.fixture
+def make_cfg():
+    """Compose the project's Hydra config with overrides, as run.py would."""
+    def _make(*overrides: str):
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            return compose(config_name="config", overrides=list(overrides))
+    return _make

@@ -1,0 +1,48 @@
+"""Configuration: defaults from the thesis, errors that name the key."""
+
+import pytest
+from omegaconf import OmegaConf
+from omegaconf.errors import ValidationError
+
+from safefall.config import ConfigError, validate
+
+
+def test_defaults_are_the_thesis_values(make_cfg):
+    cfg = make_cfg()
+    assert cfg.env.control_hz == 100 and cfg.env.substeps == 2 and cfg.env.episode_s == 2.0
+    assert cfg.env.lowpass_cutoff_hz == 30 and list(cfg.env.falls.mass_kg) == [70, 90]
+    assert (cfg.env.reward.impact, cfg.env.reward.energy, cfg.env.reward.head, cfg.env.reward.actuation) == \
+        (3e-6, 2.0, 0.2, 5e-3)
+    assert cfg.task.control_hz == 1000 and cfg.controller.name == "locked" and cfg.direction.name == "forward"
+    validate(cfg)
+
+
+@pytest.mark.parametrize("override,key", [
+    ("env.num_envs=0", "env.num_envs"),
+    ("env.episode_s=-1", "env.episode_s"),
+    ("env.falls.mass_kg=[90,70]", "env.falls.mass_kg"),
+    ("env.input_noise=-0.1", "env.input_noise"),
+    ("task.control_hz=0", "task.control_hz"),
+    ("device=tpu", "device"),
+])
+def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
+        validate(make_cfg(override))
+
+
+def test_wrong_types_are_rejected_at_composition(make_cfg):
+    with pytest.raises(Exception, match="num_envs"):
+        make_cfg("env.num_envs=many")
+
+
+def test_a_direction_outside_the_group_is_rejected(make_cfg):
+    cfg = make_cfg()
+    OmegaConf.update(cfg, "direction.name", "sideways")
+    with pytest.raises(ConfigError, match=r"direction.name='sideways'.*\['backward', 'forward'\]"):
+        validate(cfg)
+
+
+def test_unknown_keys_are_rejected(make_cfg):
+    with pytest.raises(Exception, match="buffer"):
+        make_cfg("env.buffer=3")
+    assert ValidationError  # the structured schema is what rejects them

@@ -1,0 +1,73 @@
+"""Nine-case evaluation of the baselines and its results.json (section 4.2)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from safefall.evaluate import evaluate, format_table, make_controller
+from safefall.falls import TEST_CASE_NAMES
+
+from conftest import ROOT
+
+CATEGORIES = ["head", "torso_waist", "pelvis_thighs_upper_arms", "shins_knees_lower_arms"]
+
+
+def test_results_have_the_documented_keys(make_cfg):
+    results = evaluate(make_cfg("controller=freed", "env.episode_s=0.05"))
+    assert {"controller", "direction", "control_hz", "cases", "summary"} <= set(results)
+    assert results["controller"] == "freed" and results["direction"] == "forward" and results["control_hz"] == 1000
+    assert list(results["cases"]) == list(TEST_CASE_NAMES)
+    for case in results["cases"].values():
+        assert isinstance(case["head_hit"], bool)
+        assert list(case["categories"]) == CATEGORIES
+        for entry in list(case["bodies"].values()) + list(case["categories"].values()):
+            assert {"hit", "max_force_N", "impact_velocity_mps"} <= set(entry)
+    assert set(results["summary"]) >= {"head_hits", "max_head_impact_velocity_mps"}
+    json.dumps(results)  # serialisable
+    assert "T_AB" in format_table(results)
+
+
+def test_locked_baseline_hits_its_head_in_a_forward_t0_fall(make_cfg, tmp_path):
+    falls = tmp_path / "t0.yaml"
+    falls.write_text("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
+                     " mass_kg: 80, arms: mid}\n")
+    results = evaluate(make_cfg("controller=locked", f"cases={falls}", "env.episode_s=1.0"))
+    head = results["cases"]["T0"]["bodies"]["head"]
+    assert head["hit"] and head["impact_velocity_mps"] > 2.5
+    assert results["summary"]["head_hits"] == 1
+
+
+def test_unknown_controller_names_the_choices():
+    from omegaconf import OmegaConf
+    with pytest.raises(ValueError, match=r"valid choices: \['freed', 'locked'\]"):
+        make_controller(OmegaConf.create({"name": "magic"}))
+
+
+def _run(*args, timeout=120):
+    return subprocess.run([sys.executable, "run.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def test_cli_writes_results_json_into_the_hydra_run_dir(tmp_path):
+    out = tmp_path / "run"
+    proc = _run("task=evaluate", "controller=freed", "direction=backward", "env.episode_s=0.02",
+                f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert results["direction"] == "backward" and results["controller"] == "freed"
+    assert "head hits:" in proc.stdout
+
+
+def test_cli_rejects_an_unknown_direction_listing_the_choices(tmp_path):
+    proc = _run("direction=sideways", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode != 0
+    assert "direction/sideways" in proc.stderr and "\tbackward\n\tforward" in proc.stderr
+
+
+def test_cli_rejects_a_bad_fall_file_naming_entry_and_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("- {name: x, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, mass_kg: 80, arms: mid}\n")
+    proc = _run(f"cases={bad}", f"hydra.run.dir={tmp_path / 'run'}")
+    assert proc.returncode != 0
+    assert "entry 0 ('x'): missing key 'angular_velocity_radps'" in proc.stderr

@@ -1,0 +1,135 @@
+"""Fall scenarios: the training sampler (4.1.2), the nine test cases (4.2), user fall files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from safefall.falls import (TEST_CASE_NAMES, FallFileError, FallSampler, FallSpec, arm_pose, load_falls,
+                            test_cases)
+from safefall.model import COCONTRACTED_JOINTS, joint_ranges_deg
+
+
+@pytest.mark.parametrize("direction,axis", [("forward", 0.0), ("backward", 180.0)])
+def test_sampler_stays_in_the_training_ranges(direction, axis):
+    falls = FallSampler(direction).sample(np.random.default_rng(0), 300)
+    d = np.array([f.direction_deg for f in falls])
+    assert np.all(np.abs(d - axis) <= 15.0) and np.ptp(d) > 25.0
+    for key, (lo, hi) in {"tilt_deg": (5, 15), "velocity_mps": (0.3, 0.5), "angular_velocity_radps": (0.6, 1.0)}.items():
+        v = np.array([getattr(f, key) for f in falls])
+        assert v.min() >= lo and v.max() <= hi and np.ptp(v) > 0.8 * (hi - lo)
+    ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
+    for joint, (lo, hi) in ranges.items():
+        v = np.array([f.arms[joint] for f in falls])
+        assert v.min() >= lo and v.max() <= hi and np.ptp(v) > 0.8 * (hi - lo)
+    assert all(f.jitter == 0.01 for f in falls)
+
+
+def test_sampler_is_reproducible_under_a_seed():
+    s = FallSampler("forward")
+    a = s.sample(np.random.default_rng(7), 5)
+    b = s.sample(np.random.default_rng(7), 5)
+    c = s.sample(np.random.default_rng(8), 5)
+    assert a == b
+    assert a != c
+
+
+def test_unknown_direction_names_the_valid_choices():
+    with pytest.raises(ValueError, match=r"unknown direction 'sideways'.*\['backward', 'forward'\]"):
+        FallSampler("sideways")
+    with pytest.raises(ValueError, match="valid choices"):
+        test_cases("left")
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_nine_test_cases_are_named_as_in_the_thesis(direction):
+    assert [c.name for c in test_cases(direction)] == list(TEST_CASE_NAMES)
+    assert TEST_CASE_NAMES == ("T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB")
+
+
+def test_t0_is_the_middle_of_every_training_range():
+    t0 = test_cases("forward")[0]
+    assert (t0.direction_deg, t0.tilt_deg, t0.velocity_mps, t0.angular_velocity_radps, t0.mass_kg) == \
+        pytest.approx((0.0, 10.0, 0.4, 0.8, 80.0))
+    for joint, (lo, hi) in joint_ranges_deg(COCONTRACTED_JOINTS).items():
+        assert t0.arms[joint] == pytest.approx((lo + hi) / 2)
+    assert t0.jitter == 0.0
+    assert test_cases("backward")[0].direction_deg == 180.0
+
+
+def _changed(case: FallSpec, t0: FallSpec) -> set[str]:
+    a, b = case.to_dict(), t0.to_dict()
+    return {k for k in a if k != "name" and a[k] != b[k]}
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_each_case_changes_one_feature_of_t0(direction):
+    cases = {c.name: c for c in test_cases(direction)}
+    t0 = cases["T0"]
+    assert _changed(cases["T_M-"], t0) == {"mass_kg"} and cases["T_M-"].mass_kg == 70
+    assert _changed(cases["T_M+"], t0) == {"mass_kg"} and cases["T_M+"].mass_kg == 90
+    soft, hard = cases["T_F-"], cases["T_F+"]
+    assert _changed(soft, t0) == _changed(hard, t0) == {"tilt_deg", "velocity_mps", "angular_velocity_radps"}
+    assert (soft.tilt_deg, soft.velocity_mps, soft.angular_velocity_radps) == (5, 0.3, 0.6)
+    assert (hard.tilt_deg, hard.velocity_mps, hard.angular_velocity_radps) == (15, 0.5, 1.0)
+    assert _changed(cases["T_L"], t0) == _changed(cases["T_R"], t0) == {"direction_deg"}
+    assert abs(cases["T_L"].direction_deg - t0.direction_deg) == abs(cases["T_R"].direction_deg - t0.direction_deg) == 15
+    # T_L falls toward the pilot's left (+y): the direction's sine is positive
+    assert np.sin(np.radians(cases["T_L"].direction_deg)) > 0 > np.sin(np.radians(cases["T_R"].direction_deg))
+    assert _changed(cases["T_AS"], t0) == _changed(cases["T_AB"], t0) == {"arms"}
+
+
+def test_arm_poses_follow_reference_facts():
+    side, back = arm_pose("side"), arm_pose("back")
+    assert (side["shoulder1_right"], side["shoulder2_right"], side["shoulder1_left"], side["shoulder2_left"]) == (50, -30, -50, 30)
+    assert (back["shoulder1_right"], back["shoulder2_right"], back["shoulder1_left"], back["shoulder2_left"]) == (-85, -85, 85, 85)
+    assert side["elbow_right"] == back["elbow_left"] == -90
+    with pytest.raises(ValueError, match="valid choices"):
+        arm_pose("up")
+
+
+GOOD = {"name": "soft_left", "direction_deg": 30, "tilt_deg": 4, "velocity_mps": 0.3,
+        "angular_velocity_radps": 0.5, "mass_kg": 75, "arms": "side"}
+
+
+def test_user_falls_load_from_yaml_and_json(tmp_path):
+    y = tmp_path / "falls.yaml"
+    y.write_text("- name: a\n  direction_deg: 10\n  tilt_deg: 5\n  velocity_mps: 0.3\n  angular_velocity_radps: 0.6\n"
+                 "  mass_kg: 80\n  arms: {elbow_right: -45}\n")
+    j = tmp_path / "falls.json"
+    j.write_text(json.dumps({"falls": [GOOD]}))
+    (a,) = load_falls(y)
+    (b,) = load_falls(j)
+    assert a.arms["elbow_right"] == -45 and a.arms["elbow_left"] == arm_pose("mid")["elbow_left"]
+    assert b.name == "soft_left" and b.arms == arm_pose("side") and b.mass_kg == 75
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"tilt_deg": None}, r"entry 1 \('bad'\): missing key 'tilt_deg'"),
+    ({"mass_kg": "heavy"}, r"entry 1 \('bad'\): key 'mass_kg' must be a finite number"),
+    ({"mass_kg": -3}, r"entry 1 \('bad'\): key 'mass_kg' = -3.0 is outside"),
+    ({"arms": "up"}, r"entry 1 \('bad'\): key 'arms': unknown arm pose 'up'"),
+    ({"arms": {"wrist": 3}}, r"entry 1 \('bad'\): key 'arms': unknown joint 'wrist'"),
+    ({"arms": {"elbow_left": 120}}, r"key 'arms': elbow_left = 120 deg is outside its range"),
+    ({"speed": 1}, r"entry 1 \('bad'\): unknown key 'speed'"),
+])
+def test_bad_fall_entry_is_rejected_naming_entry_and_key(tmp_path, change, message):
+    bad = {**GOOD, "name": "bad", **change}
+    bad = {k: v for k, v in bad.items() if v is not None}
+    f = tmp_path / "falls.json"
+    f.write_text(json.dumps([GOOD, bad]))
+    with pytest.raises(FallFileError, match=message):
+        load_falls(f)
+
+
+def test_unreadable_fall_files_are_rejected(tmp_path):
+    with pytest.raises(FallFileError, match="not found"):
+        load_falls(tmp_path / "missing.yaml")
+    broken = tmp_path / "broken.json"
+    broken.write_text("[{")
+    with pytest.raises(FallFileError, match="not valid JSON"):
+        load_falls(broken)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("{}")
+    with pytest.raises(FallFileError, match="non-empty list"):
+        load_falls(empty)

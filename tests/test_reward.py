@@ -1,0 +1,61 @@
+"""The sign and shape of each reward term (Eq. 4.4-4.7), alone and in the env."""
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import step_mdp
+
+from safefall import reward as R
+from safefall.env import FallEnv
+from safefall.falls import FixedFalls, test_cases
+
+W = R.RewardWeights()
+
+
+def test_body_impact_is_negative_for_any_contact_force():
+    assert R.body_impact(np.array([0.0]), W)[0] == 0.0
+    assert R.body_impact(np.array([1000.0]), W)[0] == pytest.approx(-3e-3)
+
+
+def test_vertical_energy_penalises_falling_and_rewards_rising():
+    down = R.vertical_energy(np.array([0.9]), np.array([1.0]), 0.01, W)[0]
+    up = R.vertical_energy(np.array([1.0]), np.array([0.9]), 0.01, W)[0]
+    assert down == pytest.approx(-2.0 * 0.01 / 0.01) and up == -down
+
+
+def test_head_risk_only_below_threshold_and_only_moving_down():
+    dt = 0.01
+    assert R.head_risk(np.array([0.5]), np.array([0.6]), dt, W)[0] == 0.0  # above c_h
+    assert R.head_risk(np.array([0.2]), np.array([0.1]), dt, W)[0] == 0.0  # below, rising
+    low = R.head_risk(np.array([0.2]), np.array([0.25]), dt, W)[0]  # below, falling at 5 m/s
+    assert low == pytest.approx(-0.2 * 0.1 * 5.0)
+
+
+def test_actuation_cost_is_quadratic_and_negative():
+    assert R.actuation_cost(np.zeros((1, 8)), W)[0] == 0.0
+    assert R.actuation_cost(np.full((1, 8), 0.5), W)[0] == pytest.approx(-5e-3 * 8 * 0.25)
+
+
+def test_terms_split_into_future_and_immediate_parts():
+    assert R.FUTURE_TERMS == ("impact", "energy", "head") and R.IMMEDIATE_TERMS == ("actuation",)
+
+
+def test_each_term_has_its_sign_over_a_real_fall():
+    """A freed forward fall with a constant action: impact, energy and head terms add up negative,
+    the actuation cost too, and reward = future + immediate at every step."""
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1)
+    td = env.reset()
+    steps = []
+    for _ in range(env.max_steps):
+        td = env.step(td.set("action", torch.full((1, 8), 0.1)))
+        steps.append(td["next"].clone())
+        td = step_mdp(td)
+    r = torch.stack(steps, 0)
+    terms = r["reward_terms"]
+    assert terms["impact"].sum() < 0 and (terms["impact"] <= 0).all()
+    assert terms["energy"].sum() < 0
+    assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
+    assert (terms["actuation"] < 0).all()
+    torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
+    torch.testing.assert_close(r["reward_immediate"], terms["actuation"])
+    torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])

@@ -1,0 +1,111 @@
+"""The thesis's layers as TorchRL transforms, each on its own."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import check_env_specs, step_mdp
+
+from safefall.env import POLICY_OBSERVATION_KEYS, FallEnv
+from safefall.falls import FallSampler
+from safefall.transforms import ActionLowPass, InputNoise, MassRandomisation, ObservationAssembly
+
+
+def _env(transform, n=1, control_hz=100.0, substeps=2, seed=0):
+    return TransformedEnv(FallEnv(FallSampler("forward"), n, control_hz=control_hz, substeps=substeps, seed=seed),
+                          transform)
+
+
+def _step_response(env, steps):
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td = env.step(td.set("action", torch.ones(env.batch_size + (8,))))
+        out.append(td["next", "action_filter_state"][0, 0].item())
+        td = step_mdp(td)
+    return np.array(out)
+
+
+def test_lowpass_cutoff_from_its_step_response():
+    # at 1 kHz a 30 Hz first-order lag reaches 1 - 1/e after one time constant, 1 / (2 pi 30) s
+    y = _step_response(_env(ActionLowPass(30.0, 1000.0), control_hz=1000.0, substeps=1), 40)
+    k = np.flatnonzero(y >= 1 - math.exp(-1))[0]
+    # linear interpolation between the two samples around 63.2 %, sample k is at t = (k + 1) ms
+    t_prev, t_k = k * 1e-3, (k + 1) * 1e-3
+    y_prev = y[k - 1] if k > 0 else 0.0
+    tau = t_prev + (1 - math.exp(-1) - y_prev) / (y[k] - y_prev) * (t_k - t_prev)
+    assert 1 / (2 * math.pi * tau) == pytest.approx(30.0, rel=0.05)
+
+
+def test_lowpass_cutoff_is_the_same_at_100_hz():
+    alpha = ActionLowPass(30.0, 100.0).alpha
+    y = _step_response(_env(ActionLowPass(30.0, 100.0)), 3)
+    np.testing.assert_allclose(y, 1 - (1 - alpha) ** np.arange(1, 4), rtol=1e-6)
+    assert -0.01 / math.log(1 - alpha) == pytest.approx(1 / (2 * math.pi * 30.0))
+
+
+def test_lowpass_state_resets_with_the_episode():
+    env = _env(ActionLowPass(30.0, 100.0), n=2)
+    td = env.reset()
+    td = step_mdp(env.step(td.set("action", torch.ones(2, 8))))
+    assert (td["action_filter_state"] > 0).all()
+    td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
+    assert (td["action_filter_state"][0] == 0).all() and (td["action_filter_state"][1] > 0).all()
+
+
+def test_lowpass_keeps_the_agents_action_and_sends_the_filtered_one():
+    env = _env(ActionLowPass(30.0, 100.0))
+    td = env.reset()
+    td = env.step(td.set("action", torch.ones(1, 8)))
+    assert (td["action"] == 1).all()
+    alpha = env.transform.alpha
+    torch.testing.assert_close(td["next", "actuator_torque"][0], torch.as_tensor(alpha * env.base_env.humanoid.gear,
+                                                                                  dtype=torch.float32))
+
+
+def test_observation_assembly_concatenates_the_thesis_inputs_in_order():
+    env = _env(ObservationAssembly())
+    td = env.reset()
+    assert td["observation"].shape == (1, 97)
+    torch.testing.assert_close(td["observation"], torch.cat([td[k] for k in POLICY_OBSERVATION_KEYS], -1))
+    assert env.observation_spec["observation"].shape == (1, 97)
+
+
+def test_mass_randomisation_sets_the_total_mass_in_range():
+    env = _env(MassRandomisation(70.0, 90.0), n=16, seed=1)
+    td = env.reset()
+    mass = td["mass"].squeeze(-1).numpy()
+    np.testing.assert_allclose(env.base_env.total_mass(), mass, rtol=1e-6)
+    assert mass.min() >= 70 and mass.max() <= 90 and np.ptp(mass) > 5
+    check_env_specs(env, seed=0)
+
+
+def test_mass_randomisation_draws_again_only_for_reset_falls():
+    env = _env(MassRandomisation(), n=2, seed=1)
+    td = env.reset()
+    before = td["mass"].clone()
+    td = env.reset(td.set("_reset", torch.tensor([[False], [True]])))
+    assert td["mass"][0] == before[0] and td["mass"][1] != before[1]
+    np.testing.assert_allclose(env.base_env.total_mass(), td["mass"].squeeze(-1).numpy(), rtol=1e-6)
+
+
+def test_mass_randomisation_rejects_a_bad_range():
+    with pytest.raises(ValueError, match="mass range"):
+        MassRandomisation(90.0, 70.0)
+
+
+def test_input_noise_has_two_percent_of_max_abs_std():
+    from torchrl.envs import Compose
+    scale = torch.linspace(1.0, 50.0, 97)
+    env = TransformedEnv(FallEnv(FallSampler("forward"), 64, seed=0), Compose(ObservationAssembly(),
+                                                                               InputNoise(scale, 0.02)))
+    clean = TransformedEnv(FallEnv(FallSampler("forward"), 64, seed=0), ObservationAssembly())
+    env.set_seed(0)
+    clean.set_seed(0)
+    noise = env.reset()["observation"] - clean.reset()["observation"]
+    std = noise.std(0)
+    ratio = std / (0.02 * scale)
+    assert ratio.mean().item() == pytest.approx(1.0, abs=0.1)
+    check_env_specs(env, seed=0)
