@@ -52,6 +52,24 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
                         mujoco.mjtWarning.mjWARN_BADQACC)
 
 
+#: Float outputs of a step that sit at the root of the TensorDict (besides reward and done).
+_OBS_FLOAT_KEYS = POLICY_OBSERVATION_KEYS + ("time", "head_height", "reward_future", "reward_immediate")
+
+
+def _float_layout() -> tuple[dict[str, slice], int]:
+    """Column ranges of every float output in the step buffer (``p`` is internal: Eq. 4.5's p_k)."""
+    a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
+    widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
+              "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
+              "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
+              **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
+    layout, start = {}, 0
+    for key, w in widths.items():
+        layout[key] = slice(start, start + w)
+        start += w
+    return layout, start
+
+
 class SimulationUnstableError(RuntimeError):
     """MuJoCo diverged (non-finite state or a bad-acceleration warning)."""
 
@@ -121,6 +139,7 @@ class FallEnv(EnvBase):
         self._p_prev = np.zeros(n)
         self._head_prev = np.zeros(n)
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
+        self._layout, self._width = _float_layout()
         self._force_buf = np.zeros(6)
         self._vel_buf = np.zeros(6)
         self._make_specs()
@@ -233,95 +252,89 @@ class FallEnv(EnvBase):
         d.ctrl[:] = action if self.actuation == "motors" else 0.0
         peak = 0.0
         w = h.impact_weights
+        hit = self.impacts.hit[i]
         for _ in range(self.substeps):
-            mujoco.mj_step1(m, d)
-            approach = self._approach_speeds(i)
-            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
+            contacts, parts, geoms = h.floor_contacts(d)
+            approach = self._approach_speeds(m, d, contacts, parts, geoms, hit) if len(contacts) else {}
+            mujoco.mj_step2(m, d)  # constraint forces, then integration
             total = 0.0
-            for _, part, _, force in h.floor_contacts(d, self._force_buf):
+            t = d.time - m.opt.timestep
+            for c, part in zip(contacts, parts):
+                force = h.normal_force(d, c, self._force_buf)
                 total += w[part] * force
-                self.impacts.record(i, part, force, approach.get(part, 0.0), d.time - m.opt.timestep)
+                self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
-            if any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
-                spec = self.current_falls[i]
-                raise SimulationUnstableError(
-                    f"MuJoCo became unstable in fall {i} ({spec.name if spec else '?'}) at t = {d.time:.4f} s "
-                    f"with timestep {m.opt.timestep * 1e3:.2f} ms; fall: {spec.to_dict() if spec else None}. "
-                    "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
+        # MuJoCo counts warnings until the next reset, so one look per control step suffices
+        warning = d.warning
+        if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
+            spec = self.current_falls[i]
+            raise SimulationUnstableError(
+                f"MuJoCo became unstable in fall {i} ({spec.name if spec else '?'}) at t = {d.time:.4f} s "
+                f"with timestep {m.opt.timestep * 1e3:.2f} ms; fall: {spec.to_dict() if spec else None}. "
+                "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
         return peak
 
-    def _approach_speeds(self, i: int) -> dict[int, float]:
+    def _approach_speeds(self, m, d, contacts, parts, geoms, hit) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
-        m, d, h = self.models[i], self.datas[i], self.humanoid
         out: dict[int, float] = {}
-        hit = self.impacts.hit[i]
-        contact = d.contact
-        for c in range(d.ncon):
-            g1, g2 = contact.geom1[c], contact.geom2[c]
-            other = g2 if g1 == h.floor_geom else g1 if g2 == h.floor_geom else -1
-            if other < 0:
+        for c, part, geom in zip(contacts, parts, geoms):
+            if hit[part]:
                 continue
-            part = h.geom_part[other]
-            if part < 0 or hit[part]:
-                continue
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, other, self._vel_buf, 0)
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, geom, self._vel_buf, 0)
             ang, lin = self._vel_buf[:3], self._vel_buf[3:]
-            v = lin + np.cross(ang, contact.pos[c] - d.geom_xpos[other])
+            v = lin + np.cross(ang, d.contact.pos[c] - d.geom_xpos[geom])
             out[int(part)] = max(out.get(int(part), 0.0), float(-v[2]))
         return out
 
     # ---- observation -----------------------------------------------------------------------------
     def _observe(self, action: np.ndarray, weighted_force: np.ndarray, truncated, step: bool = False) -> TensorDict:
-        n, h = self.num_envs, self.humanoid
-        a, i3 = len(ACTUATED_JOINTS), 3 * len(IMU_SITES)
-        pos, vel, torque = np.empty((n, a)), np.empty((n, a)), np.empty((n, a))
-        accel, gyro, velo, grav = (np.empty((n, i3)) for _ in range(4))
-        mass, time, p, head = (np.empty(n) for _ in range(4))
+        """All outputs of one step. Floats are written into one [N, F] buffer that becomes one
+        tensor; each key is a view of it (one numpy-to-torch conversion per step, not 25)."""
+        n, h, lay = self.num_envs, self.humanoid, self._layout
+        buf = np.empty((n, self._width), dtype=np.float64)
+        imu = h.sensor_slices["all"]
+        locked = self.actuation == "locked"
         for i in range(n):
-            m, d = self.models[i], self.datas[i]
-            pos[i] = d.qpos[h.actuated_qpos]
-            vel[i] = d.qvel[h.actuated_dof]
-            if self.actuation == "motors":
-                torque[i] = d.qfrc_actuator[h.actuated_dof]  # joint torque = gear x actuator force
-            else:
-                torque[i] = -self.locked_stiffness * (pos[i] - self._q0_actuated[i]) - self.locked_damping * vel[i]
-            s = d.sensordata
-            accel[i] = s[h.sensor_slices["accel"]]
-            gyro[i] = s[h.sensor_slices["gyro"]]
-            velo[i] = s[h.sensor_slices["velocity"]]
-            grav[i] = h.imu_gravity(d)
-            mass[i] = self.models[i].body_subtreemass[0]
-            time[i] = d.time
-            p[i] = h.weighted_com_height(d)
-            head[i] = h.head_height(d)
-        w, dt = self.weights, self.control_dt
+            d, row = self.datas[i], buf[i]
+            q = d.qpos[h.actuated_qpos]
+            qd = d.qvel[h.actuated_dof]
+            row[lay["actuator_pos"]] = q
+            row[lay["actuator_vel"]] = qd
+            row[lay["actuator_torque"]] = (-self.locked_stiffness * (q - self._q0_actuated[i]) - self.locked_damping * qd
+                                           if locked else d.qfrc_actuator[h.actuated_dof])
+            row[lay["imu_accel"].start:lay["imu_velocity"].stop] = d.sensordata[imu]
+            row[lay["imu_gravity"]] = h.imu_gravity(d)
+            row[lay["mass"].start] = self.models[i].body_subtreemass[0]
+            row[lay["time"].start] = d.time
+            row[lay["p"].start] = h.weighted_com_height(d)
+            row[lay["head_height"].start] = h.head_height(d)
+        p, head = buf[:, lay["p"].start].copy(), buf[:, lay["head_height"].start].copy()
+        w, dt, zero = self.weights, self.control_dt, np.zeros(n)
         terms = {
             "impact": R.body_impact(weighted_force, w),
-            "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else np.zeros(n),
-            "head": R.head_risk(head, self._head_prev, dt, w) if step else np.zeros(n),
-            "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else np.zeros(n),
+            "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
+            "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
+            "actuation": R.actuation_cost(action, w) if step and not locked else zero,
         }
         self._p_prev, self._head_prev = p, head
-        future = sum(terms[t] for t in R.FUTURE_TERMS)
-        immediate = sum(terms[t] for t in R.IMMEDIATE_TERMS)
-        t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device)  # noqa: E731
-        col = lambda x: t(x).reshape(n, 1)  # noqa: E731
-        out = TensorDict(
-            {
-                "actuator_pos": t(pos), "actuator_vel": t(vel), "actuator_torque": t(torque), "mass": col(mass),
-                "imu_accel": t(accel), "imu_gyro": t(gyro), "imu_velocity": t(velo), "imu_gravity": t(grav),
-                "time": col(time), "head_height": col(head),
-                "reward_future": col(future), "reward_immediate": col(immediate),
-                "reward_terms": TensorDict({k: col(v) for k, v in terms.items()}, batch_size=[n]),
-                "impacts": TensorDict({
-                    "max_force": t(self.impacts.max_force), "impact_velocity": t(self.impacts.impact_velocity),
-                    "hit": torch.as_tensor(self.impacts.hit.copy(), device=self.device)}, batch_size=[n]),
-            },
-            batch_size=[n], device=self.device,
-        )
+        for k, v in terms.items():
+            buf[:, lay[k].start] = v
+        buf[:, lay["reward_future"].start] = sum(terms[t] for t in R.FUTURE_TERMS)
+        buf[:, lay["reward_immediate"].start] = sum(terms[t] for t in R.IMMEDIATE_TERMS)
+        buf[:, lay["reward"].start] = buf[:, lay["reward_future"].start] + buf[:, lay["reward_immediate"].start]
+        rec = self.impacts
+        buf[:, lay["max_force"]] = rec.max_force
+        buf[:, lay["impact_velocity"]] = rec.impact_velocity
+        flat = torch.from_numpy(buf.astype(np.float32))
+        v = {k: flat[:, s] for k, s in lay.items()}
+        new = TensorDict._new_unsafe
+        out = {key: v[key] for key in _OBS_FLOAT_KEYS}
+        out["reward_terms"] = new({k: v[k] for k in R.TERMS}, batch_size=torch.Size([n]))
+        out["impacts"] = new({"max_force": v["max_force"], "impact_velocity": v["impact_velocity"],
+                              "hit": torch.from_numpy(rec.hit.copy())}, batch_size=torch.Size([n]))
         if step:
-            trunc = torch.as_tensor(np.asarray(truncated).reshape(n, 1), device=self.device)
-            out.update({"reward": col(future + immediate), "done": trunc, "terminated": torch.zeros_like(trunc),
-                        "truncated": trunc.clone()})
-        return out
-
+            trunc = torch.from_numpy(np.asarray(truncated).reshape(n, 1).copy())
+            out.update(reward=v["reward"], done=trunc, terminated=torch.zeros_like(trunc), truncated=trunc.clone())
+        td = new(out, batch_size=torch.Size([n]))
+        return td if self.device == torch.device("cpu") else td.to(self.device)

@@ -157,16 +157,23 @@ class Humanoid:
                 if gid < 0:
                     raise ValueError(f"Table 2 part {part.name!r} names geom {g!r}, which the model lacks")
                 self.geom_part[gid] = i
+        # (geom1, geom2) -> part touching the floor in that pair (-1: not a floor contact on a part)
+        self._pair_part = np.full((model.ngeom, model.ngeom), -1, dtype=np.int64)
+        self._pair_other = np.full((model.ngeom, model.ngeom), -1, dtype=np.int64)
+        for g in np.flatnonzero(self.geom_part >= 0):
+            for a, b in ((self.floor_geom, g), (g, self.floor_geom)):
+                self._pair_part[a, b] = self.geom_part[g]
+                self._pair_other[a, b] = g
         self.impact_weights = np.array([p.impact_weight for p in BODY_PARTS])
         # per-MuJoCo-body kinetic-energy weight w_E (Eq. 4.5); bodies not in Table 2 weigh 0
         self.body_energy_weight = np.zeros(model.nbody)
         for part in BODY_PARTS:
             for b in part.bodies:
                 self.body_energy_weight[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b)] = part.energy_weight
-        self.part_bodies = [
-            np.unique([model.geom_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)] for g in p.geoms])
-            for p in BODY_PARTS
-        ]
+        w = model.body_mass * self.body_energy_weight
+        self.com_weights = w / w.sum()
+        self.part_geoms = [np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in p.geoms])
+                           for p in BODY_PARTS]
         self.gear = model.actuator_gear[:, 0].copy()
         if model.nu != len(ACTUATED_JOINTS) or not np.array_equal(model.actuator_trnid[:, 0], self.actuated_jnt):
             raise ValueError("the model's actuators must drive ACTUATED_JOINTS in that order")
@@ -183,6 +190,7 @@ class Humanoid:
                 adr = m.sensor_adr[sid]
                 idx.extend(range(adr, adr + 3))
             out[quantity] = np.array(idx)
+        out["all"] = np.concatenate([out["accel"], out["gyro"], out["velocity"]])
         self.imu_site = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in IMU_SITES])
         return out
 
@@ -200,38 +208,36 @@ class Humanoid:
         return float(data.geom_xpos[self.head_geom, 2])
 
     def weighted_com_height(self, data: mujoco.MjData) -> float:
-        """p_k of Eq. 4.5: body heights weighted by mass times w_E (mass-scale invariant)."""
-        w = self.model.body_mass * self.body_energy_weight
-        return float(w @ data.xipos[:, 2] / w.sum())
+        """p_k of Eq. 4.5: body heights weighted by mass times w_E, normalised.
+
+        The weights are fixed at load time: ``mj_setTotalmass`` scales every mass by one factor,
+        which the normalisation cancels."""
+        return float(self.com_weights @ data.xipos[:, 2])
 
     def part_heights(self, data: mujoco.MjData) -> np.ndarray:
         """Lowest centre height of each Table 2 part's geoms (m), for plots and evaluation."""
         z = data.geom_xpos[:, 2]
-        return np.array([min(z[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g)] for g in p.geoms)
-                         for p in BODY_PARTS])
+        return np.array([z[ids].min() for ids in self.part_geoms])
 
     def imu_gravity(self, data: mujoco.MjData) -> np.ndarray:
         """Gravity vector in each IMU's frame (m/s^2): R^T g with g = (0, 0, -g)."""
         g = self.model.opt.gravity[2]
         return (data.site_xmat[self.imu_site].reshape(-1, 3, 3)[:, 2, :] * g).reshape(-1)
 
-    def floor_contacts(self, data: mujoco.MjData, force_buf: np.ndarray | None = None):
-        """Yield (contact index, part index, normal force N) for every floor contact on a Table 2 part."""
-        buf = np.zeros(6) if force_buf is None else force_buf
-        contact = data.contact
-        for i in range(data.ncon):
-            g1, g2 = contact.geom1[i], contact.geom2[i]
-            if g1 == self.floor_geom:
-                other = g2
-            elif g2 == self.floor_geom:
-                other = g1
-            else:
-                continue
-            part = self.geom_part[other]
-            if part < 0:
-                continue
-            mujoco.mj_contactForce(self.model, data, i, buf)
-            yield i, int(part), int(other), float(buf[0])
+    def floor_contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Floor contacts on Table 2 parts: (contact indices, part indices, geom ids), vectorised."""
+        if data.ncon == 0:
+            empty = np.zeros(0, dtype=np.int64)
+            return empty, empty, empty
+        geom = data.contact.geom
+        part = self._pair_part[geom[:, 0], geom[:, 1]]
+        keep = np.flatnonzero(part >= 0)
+        return keep, part[keep], self._pair_other[geom[keep, 0], geom[keep, 1]]
+
+    def normal_force(self, data: mujoco.MjData, contact: int, buf: np.ndarray) -> float:
+        """Normal force of one contact (N), from MuJoCo's constraint solution."""
+        mujoco.mj_contactForce(self.model, data, contact, buf)
+        return float(buf[0])
 
 
 def joint_ranges_deg(names: Sequence[str]) -> dict[str, tuple[float, float]]:
