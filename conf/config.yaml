@@ -2,20 +2,21 @@
 # safefall/config.py (structured configs); this file only composes the groups.
 defaults:
   - base_config
+  - env: fall               # fall | gym
   - direction: forward      # forward | backward
-  - controller: locked      # locked | freed
-  - task: evaluate          # evaluate
+  - controller: locked      # locked | freed | policy (evaluation)
+  - task: train             # train | evaluate
+  - optional preset: null   # thesis
   - _self_
-
-seed: 0
-device: cpu
-cases: null                 # YAML/JSON file of falls instead of the nine test cases
 
 hydra:
   run:
-    dir: outputs/${task.name}/${direction.name}-${controller.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/${task.name}/${direction.name}-seed${seed}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: multirun/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.override_dirname}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [hydra.launcher.n_jobs, wandb.mode, train.progress]

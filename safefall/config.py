@@ -17,8 +17,9 @@ from safefall.falls import DIRECTIONS, FallRanges
 from safefall.model import PhysicsOptions
 from safefall.reward import RewardWeights
 
-CONTROLLERS = ("locked", "freed")
-TASKS = ("evaluate",)
+CONTROLLERS = ("locked", "freed", "policy")
+TASKS = ("train", "evaluate")
+WANDB_MODES = ("offline", "online", "disabled")
 
 
 class ConfigError(ValueError):
@@ -56,6 +57,7 @@ class RewardConfig:
 
 @dataclass
 class EnvConfig:
+    kind: str = "fall"  # the safe-fall env (env=fall); env=gym selects GymEnvConfig
     num_envs: int = 1  # N falls stepped together
     control_hz: float = 100.0  # training control rate (4.1.2); tests run at task.control_hz
     substeps: int = 2  # physics steps per control step: timestep = 1 / (control_hz * substeps) = 5 ms
@@ -63,7 +65,8 @@ class EnvConfig:
     lowpass_cutoff_hz: float = 30.0  # action filter cut-off (4.1.2); the thesis's code used 4.8 Hz
     randomise_mass: bool = True  # MassRandomisation at reset in training (test cases fix their mass)
     input_noise: float = 0.0  # Appendix A noise, fraction of each input's max |value| (0.02 there); 0 = off
-    noise_probe_steps: int = 20000  # random-action steps measuring max |input| for the noise scale
+    probe_steps: int = 100000  # random-action steps measuring max |input| (Appendix A: 100,000), cached
+    probe_envs: int = 64  # parallel falls of the probe
     contact_force_threshold_n: float = 1.0  # a floor contact counts as a hit from this normal force
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     falls: FallsConfig = field(default_factory=FallsConfig)
@@ -71,38 +74,98 @@ class EnvConfig:
 
 
 @dataclass
+class GymEnvConfig:
+    kind: str = "gym"  # any Gymnasium continuous-control task, trained without reward rewriting
+    id: str = "Pendulum-v1"  # Gymnasium id
+    num_envs: int = 1  # parallel copies (SerialEnv)
+    probe_steps: int = 5000  # random-action steps measuring max |input| (Eq. 4.2 scale), cached
+    probe_envs: int = 1
+
+
+@dataclass
 class DirectionConfig:
     name: str = MISSING  # forward | backward (fall axis 0 or 180 deg)
+    min_entropy: float = MISSING  # minimum entropy per actuator, H_min (Table 1: 0.0 forward, -0.5 backward)
+    thesis_steps: int = MISSING  # environment steps the thesis trained for (874,400 / 1,714,400)
 
 
 @dataclass
 class ControllerConfig:
-    name: str = MISSING  # locked | freed
+    name: str = MISSING  # locked | freed | policy
     stiffness: float = 75.0  # locked baseline: Nm/rad on the actuated joints (section 4.2)
     damping: float = 2.5  # locked baseline: Nms/rad
 
 
 @dataclass
 class TaskConfig:
-    name: str = MISSING  # evaluate
-    control_hz: float = 1000.0  # the exoskeleton's rate, used for the test cases (4.2)
-    substeps: int = 1  # timestep 1 ms at 1 kHz
+    name: str = MISSING  # train | evaluate
+    control_hz: float = 1000.0  # evaluation rate: the exoskeleton's 1 kHz, used for the test cases (4.2)
+    substeps: int = 1  # evaluation timestep 1 ms at 1 kHz
+
+
+@dataclass
+class AgentConfig:
+    """SAC, Appendix C Table 1."""
+    hidden_layers: int = 2  # hidden layers of every network
+    hidden_units: int = 512  # units per hidden layer (ReLU)
+    lr: float = 1e-4  # policy, action-value and state-value learning rate
+    alpha_lr: float = 3e-4  # entropy weight learning rate
+    alpha_init: float = 1.0  # initial entropy weight, on the thesis's per-actuator scale
+    gamma: float = 0.99  # Bellman discount
+    tau: float = 0.01  # Polyak rate of the state-value target
+    buffer_size: int = 20000  # replay buffer (transitions); small on purpose (4.1.1)
+    batch_size: int = 128  # minibatch per update
+    rewrite: bool = True  # Eq. 4.1 reward rewriting (fall env only)
+    rewrite_lambda: float = 0.98  # reward modification discount lambda
+    rewrite_horizon: int = 20  # reward modification time horizon T
+    input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 5000  # environment steps (transitions, summed over parallel falls)
+    init_random_steps: int = 1000  # uniformly random actions before the policy acts (Table 1)
+    steps_per_batch: int = 10  # control steps per collector batch (x num_envs transitions)
+    updates_per_step: float = 1.0  # SAC updates per environment step (Table 1: one)
+    log_every_steps: int = 1000  # one-line summary and W&B log interval (environment steps)
+    checkpoint_every_steps: int = 2000  # checkpoint interval, taken at the next episode boundary
+    metrics_window: int = 100  # episodes in the rolling head-hit rate
+    evaluate_at_end: bool = True  # run the nine test cases with the policy's mean action
+    probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
+    progress: bool = True  # progress bar
+
+
+@dataclass
+class WandbConfig:
+    mode: str = "offline"  # offline (default, no network) | online (sync) | disabled
+    project: str = "safefall"
+    entity: Optional[str] = None
+    group: Optional[str] = None  # default: the multirun's sweep directory name
+    tags: list[str] = field(default_factory=list)
 
 
 @dataclass
 class Config:
-    env: EnvConfig = field(default_factory=EnvConfig)
+    env: Any = MISSING  # EnvConfig (env=fall) or GymEnvConfig (env=gym)
     direction: DirectionConfig = field(default_factory=DirectionConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    wandb: WandbConfig = field(default_factory=WandbConfig)
     seed: int = 0  # seeds the env's generator (fall sampling, mass, noise) and torch
-    device: str = "cpu"
+    device: str = "cpu"  # learner device: cpu | cuda | cuda:N (environments always run on the CPU)
+    threads: int = 0  # torch threads per job; 0 = the machine's cores divided among parallel jobs
+    resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
+    checkpoint: Optional[str] = None  # controller=policy: a run dir, controller folder or policy/ checkpoint file
     cases: Optional[str] = None  # YAML/JSON file of falls to evaluate instead of the nine test cases
 
 
 def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
+    cs.store(group="env", name="fall_schema", node=EnvConfig)
+    cs.store(group="env", name="gym_schema", node=GymEnvConfig)
 
 
 def physics_options(cfg: PhysicsConfig | DictConfig) -> PhysicsOptions:
@@ -140,14 +203,47 @@ def validate(cfg: Any) -> None:
     choice("direction.name", cfg.direction.name, DIRECTIONS)
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)
+    choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
+    a, t = cfg.agent, cfg.train
+    for key in ("hidden_layers", "hidden_units", "lr", "alpha_lr", "alpha_init", "buffer_size", "batch_size"):
+        positive(f"agent.{key}", a[key])
+    positive("agent.tau", a.tau)
+    if not 0 <= a.gamma <= 1:
+        raise ConfigError(f"agent.gamma={a.gamma!r} must be in [0, 1]")
+    if not 0 <= a.rewrite_lambda <= 1:
+        raise ConfigError(f"agent.rewrite_lambda={a.rewrite_lambda!r} must be in [0, 1]")
+    positive("agent.rewrite_horizon", a.rewrite_horizon, strict=False)
+    if a.batch_size % 2:
+        raise ConfigError(f"agent.batch_size={a.batch_size} must be even (each of the two Q-nets trains on half)")
+    if a.batch_size > a.buffer_size:
+        raise ConfigError(f"agent.batch_size={a.batch_size} exceeds agent.buffer_size={a.buffer_size}")
+    for key in ("steps", "steps_per_batch", "updates_per_step", "log_every_steps", "checkpoint_every_steps",
+                "metrics_window"):
+        positive(f"train.{key}", t[key])
+    positive("train.init_random_steps", t.init_random_steps, strict=False)
+    if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:
+        raise ConfigError("controller=policy needs checkpoint=PATH (a run directory, a controller folder "
+                          "or a policy.pt / checkpoint file)")
+    positive("threads", cfg.threads, strict=False)
+    positive("controller.stiffness", cfg.controller.stiffness, strict=False)
+    positive("controller.damping", cfg.controller.damping, strict=False)
+    positive("task.control_hz", cfg.task.control_hz)
+    positive("task.substeps", cfg.task.substeps)
+    if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
+        raise ConfigError(f"device={cfg.device!r} is not valid; choose cpu, cuda or cuda:N")
     e = cfg.env
+    if e.kind == "gym":
+        positive("env.num_envs", e.num_envs)
+        positive("env.probe_steps", e.probe_steps)
+        return
     positive("env.num_envs", e.num_envs)
     positive("env.control_hz", e.control_hz)
     positive("env.substeps", e.substeps)
     positive("env.episode_s", e.episode_s)
     positive("env.lowpass_cutoff_hz", e.lowpass_cutoff_hz)
     positive("env.input_noise", e.input_noise, strict=False)
-    positive("env.noise_probe_steps", e.noise_probe_steps)
+    positive("env.probe_steps", e.probe_steps)
+    positive("env.probe_envs", e.probe_envs)
     positive("env.contact_force_threshold_n", e.contact_force_threshold_n, strict=False)
     positive("env.physics.solver_iterations", e.physics.solver_iterations)
     positive("env.physics.cocontraction_stiffness", e.physics.cocontraction_stiffness, strict=False)
@@ -162,9 +258,3 @@ def validate(cfg: Any) -> None:
     positive("env.falls.direction_halfwidth_deg", e.falls.direction_halfwidth_deg, strict=False)
     positive("env.falls.jitter", e.falls.jitter, strict=False)
     positive("env.falls.pelvis_height_m", e.falls.pelvis_height_m)
-    positive("controller.stiffness", cfg.controller.stiffness, strict=False)
-    positive("controller.damping", cfg.controller.damping, strict=False)
-    positive("task.control_hz", cfg.task.control_hz)
-    positive("task.substeps", cfg.task.substeps)
-    if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
-        raise ConfigError(f"device={cfg.device!r} is not valid; choose cpu, cuda or cuda:N")

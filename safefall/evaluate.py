@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 import torch
 from tensordict import TensorDictBase
+from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
 from safefall.config import fall_ranges
@@ -33,23 +34,71 @@ Policy = Callable[[TensorDictBase], TensorDictBase]
 
 @dataclass
 class Controller:
-    """What drives the exoskeleton joints: an env actuation mode and a policy on its observations."""
+    """What drives the exoskeleton joints: an env actuation mode and a policy on its observations.
+
+    ``env_cfg``, when set, is the environment configuration the controller was trained with
+    (a shipped policy is evaluated in the env it learned in, whatever the caller's defaults)."""
 
     name: str
     actuation: str  # "motors" or "locked" (FallEnv)
     policy: Policy
     stiffness: float = 75.0
     damping: float = 2.5
+    env_cfg: Any = None
+
+
+def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None) -> Controller:
+    """A SAC actor's mean action (tanh of the Gaussian's mean), as the thesis tests it (4.2)."""
+    device = torch.device(device)
+
+    @torch.no_grad()
+    def act(td: TensorDictBase) -> TensorDictBase:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = actor(td.select("observation").to(device))
+        return td.set("action", out.get("action").to(td.device))
+
+    return Controller("policy", "motors", act, env_cfg=env_cfg)
+
+
+def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Controller:
+    """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``)."""
+    from omegaconf import OmegaConf
+    from torchrl.data import Bounded
+
+    from safefall import checkpoint as ckpt
+    from safefall.agent import make_sac_agent
+
+    path = Path(path)
+    file = path / "policy.pt" if path.is_dir() else path
+    if not file.is_file():
+        raise ckpt.CheckpointError(f"no policy at {path}: expected a policy.pt file or a folder holding one "
+                                   "(a training run directory or a controllers/<name>/ folder)")
+    saved = ckpt.load(file)
+    try:
+        arch = OmegaConf.create({"hidden_units": saved["hidden_units"], "hidden_layers": saved["hidden_layers"],
+                                 "input_scaled_init": False})
+        actor, _, _ = make_sac_agent(Bounded(-1.0, 1.0, shape=(8,)), saved["input_scale"], arch, device)
+        actor.load_state_dict(saved["actor"])
+    except (KeyError, RuntimeError) as err:
+        raise ckpt.CheckpointError(f"{file} is not a safefall policy ({err})") from None
+    config = file.parent / "config.yaml"
+    env_cfg = OmegaConf.load(config).env if config.is_file() else None
+    return policy_controller(actor, device, env_cfg)
 
 
 def make_controller(cfg: Any) -> Controller:
     """``locked``: the state of the art (PD hold of the initial pose, actuation removed);
-    ``freed``: the joints left free (zero motor torque)."""
-    if cfg.name == "locked":
-        return Controller("locked", "locked", zero_policy, float(cfg.stiffness), float(cfg.damping))
-    if cfg.name == "freed":
+    ``freed``: the joints left free (zero motor torque); ``policy``: a trained SAC policy
+    from ``checkpoint``."""
+    name = cfg.controller.name
+    if name == "locked":
+        return Controller("locked", "locked", zero_policy, float(cfg.controller.stiffness),
+                          float(cfg.controller.damping))
+    if name == "freed":
         return Controller("freed", "motors", zero_policy)
-    raise ValueError(f"unknown controller {cfg.name!r}; valid choices: ['freed', 'locked']")
+    if name == "policy":
+        return load_policy(cfg.checkpoint, cfg.device)
+    raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
 
 
 def evaluation_falls(cfg: Any) -> list[FallSpec]:
@@ -88,9 +137,9 @@ def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 def evaluate(cfg: Any, controller: Controller | None = None) -> dict[str, Any]:
     """The nine-case (or file) evaluation of ``cfg.controller`` as the results.json dict."""
-    controller = controller or make_controller(cfg.controller)
+    controller = controller or make_controller(cfg)
     falls = evaluation_falls(cfg)
-    cases = run_falls(cfg.env, controller, falls, control_hz=cfg.task.control_hz, substeps=cfg.task.substeps,
+    cases = run_falls(controller.env_cfg or cfg.env, controller, falls, control_hz=cfg.task.control_hz, substeps=cfg.task.substeps,
                       seed=cfg.seed, device=cfg.device)
     return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
             "seed": int(cfg.seed), "cases": cases, "summary": summary(cases)}

@@ -5,25 +5,31 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torchrl.envs import Compose, TransformedEnv
+from omegaconf import OmegaConf
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, TransformedEnv
+from torchrl.envs.libs.gym import GymEnv
 
-from safefall.config import physics_options, reward_weights
+from safefall.config import fall_ranges, physics_options, reward_weights
 from safefall.env import FallEnv
-from safefall.falls import FallSource
-from safefall.probe import probe_input_scale
-from safefall.transforms import ActionLowPass, InputNoise, MassRandomisation, ObservationAssembly
+from safefall.falls import FallSampler, FallSource
+from safefall.probe import cached_input_scale, probe_input_scale
+from safefall.reward import TERMS
+from safefall.transforms import ActionLowPass, EpisodeSums, InputNoise, MassRandomisation, ObservationAssembly
 
 
 def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = None,
                      control_hz: float | None = None, substeps: int | None = None,
                      actuation: str = "motors", locked_stiffness: float = 75.0, locked_damping: float = 2.5,
-                     randomise_mass: bool | None = None, seed: int | None = None,
-                     device: str = "cpu") -> TransformedEnv:
+                     randomise_mass: bool | None = None, episode_sums: bool = False, seed: int | None = None,
+                     input_scale: torch.Tensor | None = None, device: str = "cpu") -> TransformedEnv:
     """The fall env with the thesis's transforms: mass randomisation (training), the action
-    low-pass filter, observation assembly and, if ``env.input_noise > 0``, input noise.
+    low-pass filter, observation assembly and, if ``env.input_noise > 0``, input noise
+    (scaled by ``input_scale``, measured by the probe when not given).
 
     ``control_hz`` / ``substeps`` / ``num_envs`` default to ``env_cfg``'s (training) values; the
-    evaluation passes the test rate (1 kHz, 1 substep).
+    evaluation passes the test rate (1 kHz, 1 substep). ``episode_sums`` adds the per-episode
+    return and reward-term sums that training logs.
     """
     control_hz = float(control_hz or env_cfg.control_hz)
     base = FallEnv(
@@ -39,16 +45,61 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         lo, hi = env_cfg.falls.mass_kg
         transforms.append(MassRandomisation(lo, hi))
     transforms += [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly()]
+    if episode_sums:
+        transforms.append(EpisodeSums(in_keys=["reward"] + [("reward_terms", t) for t in TERMS],
+                                      out_keys=["episode_reward"] + [("episode_terms", t) for t in TERMS]))
     env = TransformedEnv(base, Compose(*transforms))
     if env_cfg.input_noise > 0:
-        max_abs = probe_input_scale(env, int(env_cfg.noise_probe_steps), max(env_cfg.falls.mass_kg))
-        env.append_transform(InputNoise(max_abs, float(env_cfg.input_noise)))
-        if seed is not None:
-            env.set_seed(seed)
+        if input_scale is None:
+            input_scale = fall_input_scale(env_cfg)
+        env.append_transform(InputNoise(input_scale, float(env_cfg.input_noise)))
     return env
+
+
+def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) -> torch.Tensor:
+    """Max |input| of the fall env's observation under random actions (Appendix A), cached."""
+    plain = OmegaConf.to_container(env_cfg, resolve=True) if OmegaConf.is_config(env_cfg) else dict(env_cfg)
+    plain = {k: v for k, v in plain.items() if k not in ("num_envs", "input_noise")}
+    parts = {"kind": "fall", "env": plain, "seed": seed}
+
+    def measure() -> torch.Tensor:
+        probe_cfg = OmegaConf.merge(OmegaConf.create(plain), {"input_noise": 0.0})
+        env = make_environment(probe_cfg, FallSampler("forward", fall_ranges(probe_cfg.falls)),
+                               num_envs=int(probe_cfg.probe_envs), seed=seed)
+        try:
+            return probe_input_scale(env, int(probe_cfg.probe_steps), max(probe_cfg.falls.mass_kg))
+        finally:
+            env.close()
+
+    return cached_input_scale(parts, measure, cache_dir)
+
+
+def make_gym_environment(env_cfg: Any, seed: int | None = None, device: str = "cpu") -> EnvBase:
+    """A Gymnasium task for the environment-agnostic agent (``env=gym env.id=...``)."""
+    def one():
+        return TransformedEnv(GymEnv(env_cfg.id, device=device), DoubleToFloat())
+    env = one() if int(env_cfg.num_envs) == 1 else SerialEnv(int(env_cfg.num_envs), one)
+    env = TransformedEnv(env, RewardSum())
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+def gym_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) -> torch.Tensor:
+    parts = {"kind": "gym", "id": env_cfg.id, "steps": int(env_cfg.probe_steps), "seed": seed}
+    return cached_input_scale(parts, lambda: probe_input_scale(make_gym_environment(env_cfg, seed),
+                                                               int(env_cfg.probe_steps)), cache_dir)
+
+
+def make_collector(env: EnvBase, policy, *, steps_per_batch: int, total_frames: int, init_random_frames: int,
+                   device: str | torch.device = "cpu") -> Collector:
+    """Batches of ``steps_per_batch`` control steps of every parallel env; random actions first."""
+    copies = max(1, int(torch.Size(env.batch_size).numel()))
+    return Collector(env, policy, frames_per_batch=copies * steps_per_batch, total_frames=total_frames,
+                             init_random_frames=init_random_frames, policy_device=device, env_device="cpu",
+                             storing_device="cpu")
 
 
 def zero_policy(td):
     """The freed baseline's (and the locked baseline's) controller: no motor torque."""
     return td.set("action", torch.zeros(td.batch_size + (8,), device=td.device))
-

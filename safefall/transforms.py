@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Composite
+from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import CatTensors, Transform
 
 from safefall.env import POLICY_OBSERVATION_KEYS
@@ -139,3 +139,45 @@ class InputNoise(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
+
+
+class EpisodeSums(Transform):
+    """Running per-episode sums of step outputs (the return and each reward term), for logging.
+
+    TorchRL's ``RewardSum`` only sums entries of the reward spec; the reward terms are
+    observations, so this sums any float entry of the observation or reward spec, reset with
+    the episode.
+    """
+
+    def __init__(self, in_keys: Sequence, out_keys: Sequence):
+        super().__init__(in_keys=list(in_keys), out_keys=list(out_keys))
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        for src, dst in zip(self.in_keys, self.out_keys):
+            next_tensordict.set(dst, tensordict.get(dst) + next_tensordict.get(src))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        for src, dst in zip(self.in_keys, self.out_keys):
+            shape = self._source_spec(src).shape
+            zeros = torch.zeros(shape, device=tensordict_reset.device)
+            prev = tensordict.get(dst, None) if tensordict is not None else None
+            if prev is not None:
+                reset = _reset_mask(tensordict, shape[0], zeros.device).reshape(-1, *([1] * (len(shape) - 1)))
+                zeros = torch.where(reset, zeros, prev)
+            tensordict_reset.set(dst, zeros)
+        return tensordict_reset
+
+    def _source_spec(self, key):
+        parent = self.parent
+        specs = parent.full_reward_spec if key in parent.full_reward_spec.keys(True) else parent.full_observation_spec
+        return specs[key]
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        for src, dst in zip(self.in_keys, self.out_keys):
+            spec = self._source_spec(src)
+            observation_spec[dst] = Unbounded(shape=spec.shape, dtype=spec.dtype, device=spec.device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict

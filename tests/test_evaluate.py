@@ -41,8 +41,8 @@ def test_locked_baseline_hits_its_head_in_a_forward_t0_fall(make_cfg, tmp_path):
 
 def test_unknown_controller_names_the_choices():
     from omegaconf import OmegaConf
-    with pytest.raises(ValueError, match=r"valid choices: \['freed', 'locked'\]"):
-        make_controller(OmegaConf.create({"name": "magic"}))
+    with pytest.raises(ValueError, match=r"valid choices: \['freed', 'locked', 'policy'\]"):
+        make_controller(OmegaConf.create({"controller": {"name": "magic"}}))
 
 
 def _run(*args, timeout=120):
@@ -60,7 +60,7 @@ def test_cli_writes_results_json_into_the_hydra_run_dir(tmp_path):
 
 
 def test_cli_rejects_an_unknown_direction_listing_the_choices(tmp_path):
-    proc = _run("direction=sideways", f"hydra.run.dir={tmp_path}")
+    proc = _run("task=evaluate", "direction=sideways", f"hydra.run.dir={tmp_path}")
     assert proc.returncode != 0
     assert "direction/sideways" in proc.stderr and "\tbackward\n\tforward" in proc.stderr
 
@@ -68,6 +68,6 @@ def test_cli_rejects_an_unknown_direction_listing_the_choices(tmp_path):
 def test_cli_rejects_a_bad_fall_file_naming_entry_and_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("- {name: x, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, mass_kg: 80, arms: mid}\n")
-    proc = _run(f"cases={bad}", f"hydra.run.dir={tmp_path / 'run'}")
+    proc = _run("task=evaluate", f"cases={bad}", f"hydra.run.dir={tmp_path / 'run'}")
     assert proc.returncode != 0
     assert "entry 0 ('x'): missing key 'angular_velocity_radps'" in proc.stderr

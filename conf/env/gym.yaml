@@ -1,0 +1,3 @@
+# Any Gymnasium continuous-control task: python run.py env=gym env.id=Pendulum-v1
+defaults:
+  - gym_schema

@@ -1,0 +1,117 @@
+"""The SAC agent of chapter 3: actor, twin Q, state value with a Polyak target (section 3.2).
+
+Built on TorchRL's ``SACLoss`` in its value-network (v1) form. Where TorchRL and the thesis
+differ, the mapping is written down here:
+
+* **Entropy per actuator.** The thesis averages the action log-probability over the M actuators
+  (Eq. 3.6-3.9), TorchRL sums it. The alpha loss -log(alpha) (mean log pi + H_min) of the thesis
+  equals (1/M) x TorchRL's -log(alpha) (sum log pi + M H_min), so ``target_entropy = M x H_min``
+  (0 forward, -4 backward for H_min = 0 / -0.5 and M = 8); Adam is invariant to the 1/M scale of
+  the gradient. In the Q and policy losses alpha multiplies the *sum* in TorchRL, so TorchRL's
+  alpha is the thesis's divided by M: ``alpha_init`` is given on the thesis's scale and divided.
+* **Targets.** The value target uses the current Q-nets and policy (no Q or actor target
+  networks, ``delay_qvalue=False``); only the state value has a Polyak-averaged target (tau).
+* **Loss.** Mean squared error (``loss_function="l2"``), as in the thesis. TorchRL's v1 loss trains
+  each of the two Q-nets on its own half of the batch.
+* **Initialisation.** Eq. 4.2 scales each first-layer weight column by the max |value| of its input
+  (:func:`input_scaled_init_`); the other layers keep PyTorch's default (Eq. 4.3).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule, add_custom_mapping
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+
+
+def _clamped_exp(x: torch.Tensor) -> torch.Tensor:
+    """The policy outputs log std (section 3.2); clamped as in the SAC implementation the thesis used."""
+    return x.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+
+
+add_custom_mapping("clamped_exp", _clamped_exp)
+
+
+def input_scaled_init_(layer: nn.Linear, max_abs: torch.Tensor) -> None:
+    """Eq. 4.2: w_ij ~ U(-1 / (sqrt(n_u) max|u_i|), +1 / (sqrt(n_u) max|u_i|)) for input column i.
+
+    Every input then contributes about +-1/sqrt(n_u) to each first-layer unit, whatever its
+    magnitude (the humanoid's inputs differ by more than a factor 100)."""
+    max_abs = torch.as_tensor(max_abs, dtype=layer.weight.dtype, device=layer.weight.device).reshape(-1)
+    if max_abs.numel() != layer.in_features:
+        raise ValueError(f"input scale has {max_abs.numel()} entries, the layer {layer.in_features} inputs")
+    if (max_abs <= 0).any():
+        raise ValueError("input scale must be positive for every input")
+    bound = 1.0 / (math.sqrt(layer.in_features) * max_abs)
+    with torch.no_grad():
+        layer.weight.copy_((torch.rand_like(layer.weight) * 2 - 1) * bound)
+
+
+def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | None, device) -> MLP:
+    net = MLP(in_features=in_features, out_features=out_features, num_cells=[int(cfg.hidden_units)] * int(cfg.hidden_layers),
+              activation_class=nn.ReLU, device=device)
+    if scale is not None and cfg.input_scaled_init:
+        first = next(m for m in net.modules() if isinstance(m, nn.Linear))
+        input_scaled_init_(first, scale)
+    return net
+
+
+def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any, device: str | torch.device = "cpu",
+                   obs_key: str = "observation") -> tuple[ProbabilisticActor, ValueOperator, ValueOperator]:
+    """Actor, Q-network and state-value network, 2 x 512 ReLU by default (Table 1)."""
+    obs_dim = int(input_scale.numel())
+    act_dim = int(action_spec.shape[-1])
+    q_scale = torch.cat([input_scale, action_spec.space.high.abs().reshape(-1).to(input_scale)])
+    actor_net = nn.Sequential(_mlp(obs_dim, 2 * act_dim, cfg, input_scale, device),
+                              NormalParamExtractor(scale_mapping="clamped_exp"))
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[obs_key], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"], spec=action_spec, distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False, default_interaction_type="random",
+    )
+
+    class _QNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.mlp = _mlp(obs_dim + act_dim, 1, cfg, q_scale, device)
+
+        def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+            return self.mlp(torch.cat([obs, action], -1))
+
+    qvalue = ValueOperator(_QNet(), in_keys=[obs_key, "action"])
+    value = ValueOperator(_mlp(obs_dim, 1, cfg, input_scale, device), in_keys=[obs_key])
+    return actor, qvalue, value
+
+
+def target_entropy(per_actuator: float, n_actuators: int) -> float:
+    """TorchRL's summed target entropy for the thesis's per-actuator minimum entropy H_min."""
+    return float(per_actuator) * int(n_actuators)
+
+
+def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
+                     min_entropy_per_actuator: float) -> tuple[SACLoss, SoftUpdate]:
+    """SAC v1 loss (Eq. 3.2-3.9) and the Polyak update of the value target (tau, Table 1)."""
+    loss = SACLoss(
+        actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",
+        alpha_init=float(cfg.alpha_init) / n_actuators,
+        target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
+        delay_actor=False, delay_qvalue=False, delay_value=True,
+    )
+    loss.make_value_estimator(gamma=float(cfg.gamma))
+    return loss, SoftUpdate(loss, tau=float(cfg.tau))
+
+
+def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:
+    """One Adam over all networks (lr 1e-4) and log alpha (3e-4): one step call per update."""
+    nets = [p for n, p in loss.named_parameters() if n != "log_alpha"]
+    return torch.optim.Adam([{"params": nets, "lr": float(cfg.lr)},
+                             {"params": [loss.log_alpha], "lr": float(cfg.alpha_lr)}])

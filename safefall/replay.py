@@ -1,0 +1,107 @@
+"""The replay buffer with the thesis's trajectory-level reward rewriting (Eq. 4.1).
+
+When an episode ends, every transition's reward becomes
+
+    r_t = r_imm,t + sum_{k=0}^{T} lambda^k / (sum_{j=0}^{T} lambda^j) * r_future,t+k
+
+(lambda = 0.98, T = 20, Table 1), so the large impact penalty reaches the actions that caused it
+(section 4.1.1). Future parts past the end of the episode count as zero; the denominator is the
+full sum of the weights, so the rewritten reward keeps the scale of the original (reference-facts).
+
+:class:`RewardRewritingWriter` knows the reward keys and nothing of MuJoCo. Collectors hand it
+flat batches in which several parallel falls are interleaved and an episode may span batches: it
+groups transitions by trajectory id, holds unfinished episodes back and writes an episode only
+once its last transition (done) has arrived. Its pending episodes are part of its state_dict.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import LazyTensorStorage, RandomSampler, ReplayBuffer
+from torchrl.data.replay_buffers.writers import TensorDictRoundRobinWriter
+
+TRAJ_KEY = ("collector", "traj_ids")
+
+
+def rewrite_rewards(future: torch.Tensor, immediate: torch.Tensor, lam: float, horizon: int) -> torch.Tensor:
+    """Eq. 4.1 over one episode; ``future`` and ``immediate`` have shape [L] or [L, 1]."""
+    shape = future.shape
+    f = future.reshape(-1)
+    weights = lam ** torch.arange(horizon + 1, dtype=f.dtype, device=f.device)
+    padded = torch.cat([f, f.new_zeros(horizon)])
+    windows = padded.unfold(0, horizon + 1, 1)  # [L, T + 1]: f_t ... f_{t+T}
+    return (immediate.reshape(-1) + windows @ weights / weights.sum()).reshape(shape)
+
+
+class RewardRewritingWriter(TensorDictRoundRobinWriter):
+    """Round-robin writer that rewrites rewards per finished episode before storing them (Eq. 4.1)."""
+
+    def __init__(self, lam: float = 0.98, horizon: int = 20, *, traj_key=TRAJ_KEY,
+                 future_key=("next", "reward_future"), immediate_key=("next", "reward_immediate"),
+                 reward_key=("next", "reward"), done_key=("next", "done")):
+        if not 0.0 <= lam <= 1.0:
+            raise ValueError(f"lambda must be in [0, 1], got {lam}")
+        if horizon < 0:
+            raise ValueError(f"the rewriting horizon T must be >= 0, got {horizon}")
+        super().__init__()
+        self.lam, self.horizon = float(lam), int(horizon)
+        self.traj_key, self.future_key, self.immediate_key = traj_key, future_key, immediate_key
+        self.reward_key, self.done_key = reward_key, done_key
+        self._pending: dict[int, list[TensorDictBase]] = {}
+
+    @property
+    def pending_transitions(self) -> int:
+        """Transitions held back because their episode has not ended yet."""
+        return sum(len(c) for chunks in self._pending.values() for c in chunks)
+
+    def extend(self, data: TensorDictBase) -> torch.Tensor:
+        data = data.reshape(-1)
+        traj = data.get(self.traj_key).reshape(-1)
+        done = data.get(self.done_key).reshape(-1)
+        finished = []
+        for tid in torch.unique(traj).tolist():  # order of first appearance is irrelevant: ids are independent
+            mask = traj == tid
+            chunk = data[mask]
+            self._pending.setdefault(tid, []).append(chunk)
+            if done[mask][-1]:
+                finished.append(tid)
+        if not finished:
+            return torch.zeros(0, dtype=torch.long)
+        episodes = [self._finish(tid) for tid in finished]
+        return super().extend(torch.cat(episodes, 0))
+
+    def _finish(self, tid: int) -> TensorDictBase:
+        episode = torch.cat(self._pending.pop(tid), 0)
+        if episode.get(self.done_key)[:-1].any():
+            raise ValueError(f"trajectory {tid} has a done flag before its last transition; "
+                             "trajectory ids must change at every episode boundary")
+        reward = rewrite_rewards(episode.get(self.future_key), episode.get(self.immediate_key), self.lam, self.horizon)
+        episode.set(self.reward_key, reward.to(episode.get(self.reward_key).dtype))
+        return episode
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["pending"] = {str(tid): torch.cat(chunks, 0).to_dict() for tid, chunks in self._pending.items()}
+        state["pending_sizes"] = {str(tid): sum(len(c) for c in chunks) for tid, chunks in self._pending.items()}
+        return state
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        state = dict(state_dict)
+        pending = state.pop("pending", {})
+        sizes = state.pop("pending_sizes", {})
+        super().load_state_dict(state)
+        self._pending = {int(tid): [TensorDict.from_dict(td, batch_size=[sizes[tid]])] for tid, td in pending.items()}
+
+
+def make_replay_buffer(size: int, batch_size: int, writer: TensorDictRoundRobinWriter | None = None,
+                       device: str | torch.device = "cpu") -> ReplayBuffer:
+    """Uniform replay of ``size`` transitions (20,000 in the thesis: kept small on purpose, 4.1.1)."""
+    if size <= 0:
+        raise ValueError(f"replay buffer size must be positive, got {size}")
+    if batch_size <= 0:
+        raise ValueError(f"batch size must be positive, got {batch_size}")
+    return ReplayBuffer(storage=LazyTensorStorage(int(size), device=device), sampler=RandomSampler(),
+                                  writer=writer or TensorDictRoundRobinWriter(), batch_size=int(batch_size))

@@ -1,0 +1,242 @@
+"""Train one controller with SAC and the Eq. 4.1 reward rewriting (chapter 3, section 4.1.1).
+
+Reads top-down like TorchRL's sota SAC script: environment, agent, loss, buffer, collector,
+then the loop: collect a batch, write it (the writer rewrites finished episodes), one SAC
+update per environment step, log, checkpoint at episode boundaries. At the end the policy's
+mean action is evaluated on the nine test cases at 1 kHz and everything lands in the run
+directory: ``checkpoints/last.pt``, ``policy.pt``, ``config.yaml``, ``results.json``.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+
+from safefall import checkpoint as ckpt
+from safefall.agent import make_loss_module, make_optimizer, make_sac_agent
+from safefall.config import fall_ranges
+from safefall.evaluate import evaluate, format_table, policy_controller, write_json_atomic
+from safefall.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
+                              make_gym_environment)
+from safefall.falls import FallSampler
+from safefall.logger import Logger, Progress
+from safefall.replay import RewardRewritingWriter, make_replay_buffer
+from safefall.reward import TERMS
+
+#: What the replay buffer keeps of a transition (plus what the writer needs to rewrite it).
+STORED_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
+               ("next", "terminated"))
+REWRITE_KEYS = (("collector", "traj_ids"), ("next", "reward_future"), ("next", "reward_immediate"))
+
+
+def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
+    fall = cfg.env.kind == "fall"
+    device = torch.device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    random.seed(cfg.seed)
+
+    # ---- environment and agent ------------------------------------------------------------
+    if fall:
+        env = make_environment(cfg.env, FallSampler(cfg.direction.name, fall_ranges(cfg.env.falls)),
+                               episode_sums=True, seed=cfg.seed)
+        input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
+        min_entropy = float(cfg.direction.min_entropy)
+    else:
+        env = make_gym_environment(cfg.env, seed=cfg.seed)
+        input_scale = gym_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
+        min_entropy = -1.0  # SAC's usual target, -1 per action dimension
+    action_spec = env.action_spec_unbatched
+    actor, qvalue, value = make_sac_agent(action_spec, input_scale, cfg.agent, device)
+    loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy)
+    optimizer = make_optimizer(loss, cfg.agent)
+    writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon)
+              if fall and cfg.agent.rewrite else None)
+    buffer = make_replay_buffer(cfg.agent.buffer_size, cfg.agent.batch_size, writer)
+    keep = STORED_KEYS + (REWRITE_KEYS if fall else ())
+    if fall and not cfg.agent.rewrite:
+        keep = STORED_KEYS
+
+    # ---- state: fresh or resumed -------------------------------------------------------------
+    state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
+             "window": {"head_hit": [], "head_velocity": [], "return": []}}
+    last = run_dir / "checkpoints" / "last.pt"
+    if cfg.resume:
+        saved = ckpt.load(last)
+        _restore(saved, loss, optimizer, buffer, env, state)
+        print(f"resumed {last} at {state['frames']} environment steps, {state['updates']} updates")
+    elif last.exists():
+        raise ckpt.CheckpointError(f"{run_dir} already holds a checkpoint ({last}); pass resume=true to continue it "
+                                   "or choose a new hydra.run.dir")
+    OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
+    state["wandb_id"] = logger.run_id
+    window = {k: deque(v, maxlen=cfg.train.metrics_window) for k, v in state["window"].items()}
+
+    total = int(cfg.train.steps)
+    remaining = total - state["frames"]
+    collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch),
+                               total_frames=max(remaining, 1),
+                               init_random_frames=max(0, int(cfg.train.init_random_steps) - state["frames"]),
+                               device=device) if remaining > 0 else None
+
+    # ---- the loop ----------------------------------------------------------------------------
+    progress = Progress(total, state["frames"], enabled=cfg.train.progress)
+    sums: dict[str, float] = {}
+    n_logged = 0
+    update_debt = 0.0
+    last_log = state["frames"]
+    last_ckpt = state["frames"]
+    t_start = time.perf_counter() - state["elapsed_s"]
+    t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
+    for data in collector or ():
+        frames = data.numel()
+        state["frames"] += frames
+        _episode_stats(data, fall, window, state)
+        buffer.extend(data.reshape(-1).select(*keep).to("cpu"))
+        if state["frames"] >= cfg.train.init_random_steps and len(buffer) >= cfg.agent.batch_size:
+            update_debt += frames * float(cfg.train.updates_per_step)
+            n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
+            for _ in range(n_updates):
+                out = _update(loss, optimizer, target_update, buffer.sample().to(device))
+                for k, v in out.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                n_logged += 1
+            state["updates"] += n_updates
+        progress.update(frames, window)
+        at_boundary = writer is None or writer.pending_transitions == 0
+        done = state["frames"] >= total
+        if state["frames"] - last_log >= cfg.train.log_every_steps or done:
+            now = time.perf_counter()
+            metrics = _summary(sums, n_logged, window, state,
+                               env_sps=(state["frames"] - frames_log) / max(now - t_log, 1e-9),
+                               ups=(state["updates"] - updates_log) / max(now - t_log, 1e-9))
+            logger.log(metrics, step=state["frames"])
+            progress.write(_one_line(metrics, state))
+            sums, n_logged, last_log = {}, 0, state["frames"]
+            t_log, frames_log, updates_log = now, state["frames"], state["updates"]
+        if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
+            state["elapsed_s"] = time.perf_counter() - t_start
+            state["window"] = {k: list(v) for k, v in window.items()}
+            ckpt.save_atomic(_snapshot(loss, optimizer, buffer, env, state), last)
+            last_ckpt = state["frames"]
+        if done:
+            break
+    progress.close()
+    if collector is not None:
+        collector.shutdown()
+    state["elapsed_s"] = time.perf_counter() - t_start
+    save_policy(run_dir / "policy.pt", actor, input_scale, cfg)
+
+    results: dict[str, Any] = {"train": {"steps": state["frames"], "updates": state["updates"],
+                                         "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"]}}
+    if fall and cfg.train.evaluate_at_end:
+        evaluation = evaluate(cfg, policy_controller(actor, device))
+        evaluation["train"] = results["train"]
+        write_json_atomic(run_dir / "results.json", evaluation)
+        print(format_table(evaluation))
+        logger.log_evaluation(evaluation, step=state["frames"])
+        results = evaluation
+    else:
+        results["recent_return"] = float(np.mean(window["return"])) if window["return"] else None
+        write_json_atomic(run_dir / "results.json", results)
+    logger.finish()
+    env.close()
+    return results
+
+
+def _update(loss, optimizer, target_update, batch: TensorDictBase) -> dict[str, float]:
+    """One SAC update: the four losses of Eq. 3.2-3.9 in one backward pass (their parameter sets
+    are disjoint: TorchRL detaches the networks each loss only reads), one Adam step, Polyak."""
+    out = loss(batch)
+    total = out["loss_actor"] + out["loss_qvalue"] + out["loss_value"] + out["loss_alpha"]
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    optimizer.step()
+    target_update.step()
+    return {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha", "alpha", "entropy")}
+
+
+def _episode_stats(data: TensorDictBase, fall: bool, window: dict[str, deque], state: dict) -> None:
+    done = data["next", "done"].squeeze(-1)
+    if not done.any():
+        return
+    ended = data["next"][done]
+    state["episodes"] += int(done.sum())
+    ret = ended.get("episode_reward").reshape(-1)
+    window["return"].extend(ret.tolist())
+    if fall:
+        window["head_hit"].extend(ended["impacts", "hit"][:, 0].float().tolist())
+        v = ended["impacts", "impact_velocity"][:, 0]
+        window["head_velocity"].extend(v[ended["impacts", "hit"][:, 0]].tolist())
+        for t in TERMS:
+            state.setdefault("last_terms", {})[t] = float(ended["episode_terms", t].mean())
+
+
+def _summary(sums, n, window, state, env_sps: float, ups: float) -> dict[str, float]:
+    m = {f"train/{k}": v / n for k, v in sums.items()} if n else {}
+    m.update({"train/env_steps": state["frames"], "train/updates": state["updates"], "train/episodes": state["episodes"],
+              "speed/env_steps_per_s": env_sps, "speed/updates_per_s": ups})
+    if window["return"]:
+        m["episode/return"] = float(np.mean(window["return"]))
+    if window["head_hit"]:
+        m["episode/head_hit_rate"] = float(np.mean(window["head_hit"]))
+    if window["head_velocity"]:
+        m["episode/max_head_impact_velocity_mps"] = float(np.max(window["head_velocity"]))
+    for t, v in state.get("last_terms", {}).items():
+        m[f"episode/reward_{t}"] = v
+    return m
+
+
+def _one_line(m: dict[str, float], state: dict) -> str:
+    parts = [f"step {state['frames']:>8d}", f"episodes {state['episodes']:>5d}"]
+    for key, label, fmt in (("episode/return", "return", "{:8.2f}"), ("episode/head_hit_rate", "head-hit", "{:5.2f}"),
+                            ("train/alpha", "alpha", "{:.4f}"), ("train/loss_qvalue", "q-loss", "{:.4f}"),
+                            ("speed/env_steps_per_s", "env/s", "{:6.0f}"), ("speed/updates_per_s", "upd/s", "{:5.1f}")):
+        if key in m:
+            parts.append(f"{label} {fmt.format(m[key])}")
+    return " | ".join(parts)
+
+
+# ---- checkpoints ---------------------------------------------------------------------------
+def _snapshot(loss, optimizer, buffer, env, state) -> dict[str, Any]:
+    return {"version": 1, "state": {k: v for k, v in state.items()}, "loss": loss.state_dict(),
+            "optimizer": optimizer.state_dict(), "replay_buffer": buffer.state_dict(),
+            "rng": {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]),
+                    "python_version": random.getstate()[0], "python_gauss": random.getstate()[2],
+                    "env": _env_rng_state(env)}}
+
+
+def _env_rng_state(env) -> Any:
+    base = getattr(env, "base_env", env)
+    rng = getattr(base, "rng", None)
+    return rng.bit_generator.state if isinstance(rng, np.random.Generator) else None
+
+
+def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
+    if saved.get("version") != 1:
+        raise ckpt.CheckpointError(f"unsupported checkpoint version {saved.get('version')!r}")
+    loss.load_state_dict(saved["loss"])
+    optimizer.load_state_dict(saved["optimizer"])
+    buffer.load_state_dict(saved["replay_buffer"])
+    state.update(saved["state"])
+    rng = saved["rng"]
+    torch.set_rng_state(rng["torch"])
+    random.setstate((rng["python_version"], tuple(rng["python"]), rng["python_gauss"]))
+    base = getattr(env, "base_env", env)
+    if rng.get("env") is not None and isinstance(getattr(base, "rng", None), np.random.Generator):
+        base.rng.bit_generator.state = rng["env"]
+
+
+def save_policy(path: Path, actor, input_scale: torch.Tensor, cfg: Any) -> None:
+    """A shipped controller: the actor's state dict and what rebuilding it needs (config.yaml beside it)."""
+    ckpt.save_atomic({"actor": {k: v.cpu() for k, v in actor.state_dict().items()}, "input_scale": input_scale.cpu(),
+                      "hidden_units": int(cfg.agent.hidden_units), "hidden_layers": int(cfg.agent.hidden_layers)}, path)
+
