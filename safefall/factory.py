@@ -77,9 +77,9 @@ def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) 
 def make_gym_environment(env_cfg: Any, seed: int | None = None, device: str = "cpu") -> EnvBase:
     """A Gymnasium task for the environment-agnostic agent (``env=gym env.id=...``)."""
     def one():
-        return TransformedEnv(GymEnv(env_cfg.id, device=device), DoubleToFloat())
-    env = one() if int(env_cfg.num_envs) == 1 else SerialEnv(int(env_cfg.num_envs), one)
-    env = TransformedEnv(env, RewardSum())
+        return GymEnv(env_cfg.id, device=device)
+    base = one() if int(env_cfg.num_envs) == 1 else SerialEnv(int(env_cfg.num_envs), one)
+    env = TransformedEnv(base, Compose(DoubleToFloat(), RewardSum()))
     if seed is not None:
         env.set_seed(seed)
     return env
@@ -97,7 +97,7 @@ def make_collector(env: EnvBase, policy, *, steps_per_batch: int, total_frames: 
     copies = max(1, int(torch.Size(env.batch_size).numel()))
     return Collector(env, policy, frames_per_batch=copies * steps_per_batch, total_frames=total_frames,
                              init_random_frames=init_random_frames, policy_device=device, env_device="cpu",
-                             storing_device="cpu")
+                             storing_device="cpu", auto_register_policy_transforms=False)
 
 
 def zero_policy(td):

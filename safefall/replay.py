@@ -58,6 +58,8 @@ class RewardRewritingWriter(TensorDictRoundRobinWriter):
         return sum(len(c) for chunks in self._pending.values() for c in chunks)
 
     def extend(self, data: TensorDictBase) -> torch.Tensor:
+        if data.batch_size.numel() == 0:
+            return torch.zeros(0, dtype=torch.long)
         data = data.reshape(-1)
         traj = data.get(self.traj_key).reshape(-1)
         done = data.get(self.done_key).reshape(-1)

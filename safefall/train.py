@@ -97,7 +97,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     t_start = time.perf_counter() - state["elapsed_s"]
     t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
     for data in collector or ():
-        frames = data.numel()
+        frames = data.batch_size.numel()
         state["frames"] += frames
         _episode_stats(data, fall, window, state)
         buffer.extend(data.reshape(-1).select(*keep).to("cpu"))

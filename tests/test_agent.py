@@ -1,0 +1,79 @@
+"""The SAC agent: Eq. 4.2 initialisation, the entropy mapping, Table 1 defaults."""
+
+import math
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from torch import nn
+from torchrl.data import Bounded
+
+from safefall.agent import input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
+from safefall.config import AgentConfig
+
+
+def test_input_scaled_init_bounds_each_column_by_its_input_scale():
+    torch.manual_seed(0)
+    layer = nn.Linear(4, 2000)
+    scale = torch.tensor([0.01, 1.0, 10.0, 1000.0])
+    input_scaled_init_(layer, scale)
+    bound = 1 / (math.sqrt(4) * scale)
+    w = layer.weight.detach()
+    assert (w.abs() <= bound).all()
+    # uniform on [-b, b]: the largest draw of 2000 is close to b, the mean |w| is b/2
+    torch.testing.assert_close(w.abs().amax(0), bound, rtol=0.01, atol=0)
+    torch.testing.assert_close(w.abs().mean(0), bound / 2, rtol=0.05, atol=0)
+
+
+def test_scaled_inputs_contribute_equally_to_the_first_layer():
+    torch.manual_seed(0)
+    layer = nn.Linear(3, 512)
+    scale = torch.tensor([0.1, 10.0, 500.0])
+    input_scaled_init_(layer, scale)
+    contribution = (layer.weight.detach() * scale).abs().mean(0)  # each input at its max
+    assert contribution.max() / contribution.min() < 1.15
+
+
+def test_input_scale_must_match_and_be_positive():
+    with pytest.raises(ValueError, match="3 entries, the layer 4 inputs"):
+        input_scaled_init_(nn.Linear(4, 2), torch.ones(3))
+    with pytest.raises(ValueError, match="positive"):
+        input_scaled_init_(nn.Linear(2, 2), torch.tensor([1.0, 0.0]))
+
+
+def test_every_network_gets_the_scaled_first_layer():
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32))
+    scale = torch.linspace(1, 100, 5)
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(2,)), scale, cfg)
+    for net, n_in, s in ((actor, 5, scale), (value, 5, scale), (qvalue, 7, torch.cat([scale, torch.ones(2)]))):
+        first = next(m for m in net.modules() if isinstance(m, nn.Linear))
+        assert first.in_features == n_in
+        assert (first.weight.detach().abs() <= 1 / (math.sqrt(n_in) * s) + 1e-7).all()
+
+
+def test_networks_follow_table_1():
+    cfg = OmegaConf.structured(AgentConfig())
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(97), cfg)
+    layers = [m for m in value.modules() if isinstance(m, nn.Linear)]
+    assert [(l.in_features, l.out_features) for l in layers] == [(97, 512), (512, 512), (512, 1)]
+    assert any(isinstance(m, nn.ReLU) for m in value.modules())
+    assert (cfg.lr, cfg.alpha_lr, cfg.batch_size, cfg.buffer_size, cfg.gamma, cfg.tau) == (1e-4, 3e-4, 128, 20000, 0.99, 0.01)
+
+
+@pytest.mark.parametrize("h_min,expected", [(0.0, 0.0), (-0.5, -4.0)])
+def test_per_actuator_entropy_maps_to_torchrl_summed_target(h_min, expected):
+    assert target_entropy(h_min, 8) == expected
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16))
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(4), cfg)
+    loss, _ = make_loss_module(actor, qvalue, value, cfg, 8, h_min)
+    assert float(loss.target_entropy) == expected
+    # the thesis's alpha weighs the mean log-prob over actuators, TorchRL's the sum: alpha / M
+    assert loss.log_alpha.exp().item() == pytest.approx(1.0 / 8)
+
+
+def test_value_form_of_sac_with_a_polyak_value_target():
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16))
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(4), cfg)
+    loss, update = make_loss_module(actor, qvalue, value, cfg, 8, 0.0)
+    assert loss._version == 1 and loss.delay_value and not loss.delay_qvalue and not loss.delay_actor
+    assert update.eps == pytest.approx(1 - 0.01)

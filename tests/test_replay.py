@@ -1,0 +1,135 @@
+"""The Eq. 4.1 reward rewriting writer, against rewards computed by hand."""
+
+import io
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from tensordict import TensorDict
+
+from safefall.replay import RewardRewritingWriter, make_replay_buffer, rewrite_rewards
+
+
+def transitions(tid, future, immediate=None, done_last=True, start=0):
+    n = len(future)
+    immediate = immediate if immediate is not None else [0.0] * n
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    if done_last:
+        done[-1] = True
+    return TensorDict({
+        ("collector", "traj_ids"): torch.full((n,), tid),
+        "step": torch.arange(start, start + n),
+        ("next", "reward_future"): torch.tensor(future, dtype=torch.float32).unsqueeze(-1),
+        ("next", "reward_immediate"): torch.tensor(immediate, dtype=torch.float32).unsqueeze(-1),
+        ("next", "reward"): torch.zeros(n, 1),
+        ("next", "done"): done,
+    }, [n])
+
+
+def test_rewrite_matches_a_hand_computation():
+    # lambda = 0.5, T = 2: weights 1, 0.5, 0.25 (sum 1.75)
+    f = torch.tensor([1.0, 0.0, 0.0, 0.0, 4.0])
+    imm = torch.tensor([-0.1, -0.1, 0.0, 0.0, 0.0])
+    expected = torch.tensor([-0.1 + 1 / 1.75, -0.1, 0.25 * 4 / 1.75, 0.5 * 4 / 1.75, 4 / 1.75])
+    torch.testing.assert_close(rewrite_rewards(f, imm, 0.5, 2), expected)
+
+
+def test_horizon_zero_returns_the_plain_reward():
+    f, imm = torch.randn(7), torch.randn(7)
+    torch.testing.assert_close(rewrite_rewards(f, imm, 0.98, 0), f + imm)
+
+
+def test_constant_future_reward_keeps_its_scale_away_from_the_end():
+    r = rewrite_rewards(torch.full((50,), -2.0), torch.zeros(50), 0.98, 20)
+    torch.testing.assert_close(r[:29], torch.full((29,), -2.0))
+    assert (r[30:] > -2.0).all()  # past the end of the episode the future counts as zero
+
+
+def test_writer_holds_an_episode_until_it_ends():
+    rb = make_replay_buffer(100, 2, RewardRewritingWriter(0.5, 2))
+    rb.extend(transitions(0, [1.0, 0.0], done_last=False))
+    assert len(rb) == 0 and rb.writer.pending_transitions == 2
+    rb.extend(transitions(0, [0.0, 0.0, 4.0], start=2))
+    assert len(rb) == 5 and rb.writer.pending_transitions == 0
+    stored = rb[:]
+    torch.testing.assert_close(stored["step"], torch.arange(5))
+    torch.testing.assert_close(stored["next", "reward"].squeeze(-1),
+                               rewrite_rewards(torch.tensor([1.0, 0, 0, 0, 4]), torch.zeros(5), 0.5, 2))
+
+
+def test_time_limit_cut_episode_is_rewritten_with_zero_future_past_the_cut():
+    rb = make_replay_buffer(100, 2, RewardRewritingWriter(0.98, 20))
+    rb.extend(transitions(3, [0.0] * 9 + [-5.0]))  # truncated: the last step's impact has no future
+    r = rb[:]["next", "reward"].squeeze(-1)
+    weights = 0.98 ** torch.arange(21)
+    assert r[-1].item() == pytest.approx(-5.0 / weights.sum().item(), rel=1e-5)
+    assert r[0].item() == pytest.approx(-5.0 * 0.98 ** 9 / weights.sum().item(), rel=1e-5)
+
+
+def test_writer_state_survives_a_checkpoint_round_trip():
+    rb = make_replay_buffer(100, 2, RewardRewritingWriter(0.5, 2))
+    rb.extend(transitions(0, [1.0, 2.0, 3.0]))
+    rb.extend(transitions(1, [1.0, 0.0], done_last=False))
+    buf = io.BytesIO()
+    torch.save(rb.state_dict(), buf)
+    buf.seek(0)
+    restored = make_replay_buffer(100, 2, RewardRewritingWriter(0.5, 2))
+    restored.load_state_dict(torch.load(buf, weights_only=True))
+    assert len(restored) == 3 and restored.writer.pending_transitions == 2
+    restored.extend(transitions(1, [7.0], start=2))
+    assert len(restored) == 6
+    expected = rewrite_rewards(torch.tensor([1.0, 0.0, 7.0]), torch.zeros(3), 0.5, 2)
+    torch.testing.assert_close(restored[3:6]["next", "reward"].squeeze(-1), expected)
+
+
+def test_done_before_the_end_of_a_trajectory_is_an_error():
+    td = transitions(0, [1.0, 2.0, 3.0])
+    td["next", "done"][0] = True
+    with pytest.raises(ValueError, match="done flag before its last transition"):
+        make_replay_buffer(10, 2, RewardRewritingWriter()).extend(td)
+
+
+@st.composite
+def interleaved_batches(draw):
+    """Several episodes, their transitions interleaved in random order across random batch cuts,
+    each episode's own order preserved (as a collector delivers them)."""
+    n_eps = draw(st.integers(1, 5))
+    episodes = [draw(st.lists(st.floats(-10, 10, allow_nan=False, width=32), min_size=1, max_size=30))
+                for _ in range(n_eps)]
+    order = [e for e, ep in enumerate(episodes) for _ in ep]
+    order = draw(st.permutations(order))
+    cuts = sorted(draw(st.lists(st.integers(1, max(1, len(order) - 1)), max_size=4, unique=True)))
+    return episodes, list(order), cuts
+
+
+@settings(max_examples=60, deadline=None)
+@given(interleaved_batches(), st.floats(0.0, 1.0), st.integers(0, 25))
+def test_interleaved_and_split_episodes_are_rewritten_as_if_alone(case, lam, horizon):
+    episodes, order, cuts = case
+    position = [0] * len(episodes)
+    rows = []
+    for e in order:
+        k = position[e]
+        position[e] += 1
+        rows.append(transitions(e, [episodes[e][k]], done_last=k == len(episodes[e]) - 1, start=k))
+    stream = torch.cat(rows, 0)
+    rb = make_replay_buffer(1000, 2, RewardRewritingWriter(lam, horizon))
+    for chunk in torch.tensor_split(torch.arange(len(stream)), cuts):
+        rb.extend(stream[chunk])
+    assert len(rb) == sum(map(len, episodes)) and rb.writer.pending_transitions == 0
+    stored = rb[:]
+    for e, ep in enumerate(episodes):
+        mine = stored[stored["collector", "traj_ids"] == e]
+        torch.testing.assert_close(mine["step"], torch.arange(len(ep)))
+        expected = rewrite_rewards(torch.tensor(ep), torch.zeros(len(ep)), lam, horizon)
+        torch.testing.assert_close(mine["next", "reward"].squeeze(-1), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_bad_buffer_and_writer_settings_are_rejected():
+    with pytest.raises(ValueError, match="replay buffer size must be positive, got -5"):
+        make_replay_buffer(-5, 2)
+    with pytest.raises(ValueError, match="lambda"):
+        RewardRewritingWriter(lam=1.5)
+    with pytest.raises(ValueError, match="horizon"):
+        RewardRewritingWriter(horizon=-1)

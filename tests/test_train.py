@@ -1,0 +1,150 @@
+"""Training: end to end, checkpoints and resume, config errors, launchers, the Gymnasium path."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from safefall.checkpoint import CheckpointError, load, save_atomic
+from safefall.config import ConfigError, validate
+from safefall.train import train
+
+from conftest import ROOT
+
+SMALL = ["agent.hidden_units=32", "agent.batch_size=32", "agent.buffer_size=2000", "train.init_random_steps=100",
+         "train.steps_per_batch=10", "env.episode_s=0.3", "env.probe_steps=300", "env.probe_envs=4",
+         "wandb.mode=disabled", "train.progress=false", "train.log_every_steps=100"]
+
+
+def small(tmp_path, *extra):
+    return SMALL + [f"train.probe_cache_dir={tmp_path / 'cache'}", *extra]
+
+
+def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
+    cfg = make_cfg(*small(tmp_path, "train.steps=300", "train.checkpoint_every_steps=90"))
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(cfg, run)
+    assert results["train"]["steps"] == 300 and results["train"]["updates"] >= 190
+    assert results["controller"] == "policy" and len(results["cases"]) == 9
+    for name in ("checkpoints/last.pt", "policy.pt", "config.yaml", "results.json"):
+        assert (run / name).is_file(), name
+    saved = load(run / "checkpoints" / "last.pt")
+    assert saved["state"]["frames"] == 300
+
+
+def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
+    from safefall.evaluate import evaluate
+    run = tmp_path / "run"
+    run.mkdir()
+    first = train(make_cfg(*small(tmp_path, "train.steps=150")), run)
+    again = evaluate(make_cfg(*small(tmp_path), "task=evaluate", "controller=policy", f"checkpoint={run}"))
+    assert again["cases"] == first["cases"]
+
+
+def _run(*args, **kw):
+    return subprocess.Popen([sys.executable, "run.py", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, **kw)
+
+
+def test_a_killed_run_resumes_to_completion(tmp_path):
+    run = tmp_path / "run"
+    args = small(tmp_path, "train.steps=1500", "train.checkpoint_every_steps=30", "wandb.mode=offline",
+                 f"hydra.run.dir={run}")
+    proc = _run(*args, start_new_session=True)
+    ckpt = run / "checkpoints" / "last.pt"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists() and load(ckpt)["state"]["frames"] >= 300:
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, f"run ended before it could be killed:\n{proc.stdout.read()}"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = load(ckpt)["state"]["frames"]
+    assert 300 <= killed_at < 1500 and not (run / "results.json").exists()
+    wandb_id = load(ckpt)["state"]["wandb_id"]
+    resumed = _run(*args, "resume=true")
+    out, _ = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, out
+    assert f"resumed {ckpt} at {killed_at} environment steps" in out
+    results = json.loads((run / "results.json").read_text())
+    assert results["train"]["steps"] == 1500
+    final = load(ckpt)["state"]
+    assert final["frames"] == 1500 and final["wandb_id"] == wandb_id
+    assert final["updates"] == pytest.approx(1500 - 100, abs=10)
+
+
+def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
+    proc = _run(*small(tmp_path, "train.steps=100", "resume=true", f"hydra.run.dir={tmp_path / 'empty'}"))
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode != 0 and "checkpoint not found" in out
+
+
+def test_a_corrupt_checkpoint_is_a_clear_error(tmp_path):
+    bad = tmp_path / "last.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt or not a safefall checkpoint"):
+        load(bad)
+
+
+def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
+    path = tmp_path / "c.pt"
+    save_atomic({"x": torch.ones(2)}, path)
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(torch, "save", boom)
+    with pytest.raises(OSError):
+        save_atomic({"x": torch.zeros(2)}, path)
+    assert load(path)["x"].sum() == 2  # the old checkpoint is intact
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]  # no temporary left behind
+
+
+@pytest.mark.parametrize("override,key", [
+    ("agent.buffer_size=-1", "agent.buffer_size"),
+    ("agent.batch_size=0", "agent.batch_size"),
+    ("agent.rewrite_lambda=2", "agent.rewrite_lambda"),
+    ("train.steps=0", "train.steps"),
+    ("wandb.mode=cloud", "wandb.mode"),
+])
+def test_bad_training_config_names_the_key(make_cfg, override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        validate(make_cfg(override))
+
+
+def test_policy_evaluation_needs_a_checkpoint(make_cfg):
+    with pytest.raises(ConfigError, match="controller=policy needs checkpoint"):
+        validate(make_cfg("task=evaluate", "controller=policy"))
+
+
+def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
+    assert make_cfg("preset=thesis").train.steps == 874400
+    assert make_cfg("preset=thesis", "direction=backward").train.steps == 1714400
+    assert make_cfg("direction=backward").direction.min_entropy == -0.5
+
+
+def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = make_cfg("env=gym", "env.id=Pendulum-v1", "env.probe_steps=200", "train.steps=400",
+                   "train.init_random_steps=200", "agent.hidden_units=32", "agent.batch_size=32",
+                   "wandb.mode=disabled", "train.progress=false", f"train.probe_cache_dir={tmp_path}")
+    results = train(cfg, run)
+    assert results["train"]["steps"] == 400 and results["train"]["episodes"] == 2
+    assert results["recent_return"] < 0
+
+
+def test_multirun_on_the_submitit_local_launcher(tmp_path):
+    proc = _run("-m", "hydra/launcher=submitit_local", "task=evaluate", "controller=freed", "env.episode_s=0.02",
+                "direction=forward,backward", f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out
+    results = sorted((tmp_path / "sweep").rglob("results.json"))
+    assert len(results) == 2
+    assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
