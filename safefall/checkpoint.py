@@ -6,10 +6,11 @@ what to do; nothing is overwritten before the new file is complete.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 
@@ -18,18 +19,27 @@ class CheckpointError(RuntimeError):
     """A checkpoint could not be found or read."""
 
 
-def save_atomic(obj: Any, path: str | Path) -> Path:
+def write_atomic(path: str | Path, write: Callable[[str], None]) -> Path:
+    """Let ``write`` fill a temporary file beside ``path``, then rename it over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
-        torch.save(obj, tmp)
+        write(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def save_atomic(obj: Any, path: str | Path) -> Path:
+    return write_atomic(path, lambda tmp: torch.save(obj, tmp))
+
+
+def write_json_atomic(path: str | Path, data: Any) -> Path:
+    return write_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2)))
 
 
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> Any:

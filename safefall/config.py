@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig
+from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.falls import DIRECTIONS, FallRanges
 from safefall.model import PhysicsOptions
@@ -131,6 +131,7 @@ class TrainConfig:
     checkpoint_every_steps: int = 2000  # checkpoint interval, taken at the next episode boundary
     metrics_window: int = 100  # episodes in the rolling head-hit rate
     evaluate_at_end: bool = True  # run the nine test cases with the policy's mean action
+    eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
 
@@ -200,6 +201,11 @@ def validate(cfg: Any) -> None:
         if len(value) != 2 or not value[0] <= value[1]:
             raise ConfigError(f"{key}={list(value)!r} must be [low, high] with low <= high")
 
+    if OmegaConf.is_config(cfg):
+        missing = sorted(OmegaConf.missing_keys(cfg))
+        if missing:
+            raise ConfigError(f"missing value for {', '.join(missing)} (set it on the command line, e.g. "
+                              f"{missing[0]}=..., or in its conf/ group file)")
     choice("direction.name", cfg.direction.name, DIRECTIONS)
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)

@@ -12,9 +12,6 @@ result is the ``results.json`` of the run directory:
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -143,15 +140,6 @@ def evaluate(cfg: Any, controller: Controller | None = None) -> dict[str, Any]:
                       seed=cfg.seed, device=cfg.device)
     return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
             "seed": int(cfg.seed), "cases": cases, "summary": summary(cases)}
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write then rename, so a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
 
 
 def format_table(results: dict[str, Any]) -> str:

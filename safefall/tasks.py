@@ -10,9 +10,9 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from safefall.checkpoint import CheckpointError
+from safefall.checkpoint import CheckpointError, write_json_atomic
 from safefall.config import ConfigError, validate
-from safefall.evaluate import evaluate, format_table, write_json_atomic
+from safefall.evaluate import evaluate, format_table
 from safefall.falls import FallFileError
 
 

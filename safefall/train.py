@@ -21,9 +21,10 @@ from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt
+from safefall.checkpoint import write_json_atomic
 from safefall.agent import make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import fall_ranges
-from safefall.evaluate import evaluate, format_table, policy_controller, write_json_atomic
+from safefall.evaluate import evaluate, format_table, policy_controller
 from safefall.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
                               make_gym_environment)
 from safefall.falls import FallSampler
@@ -60,9 +61,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon)
               if fall and cfg.agent.rewrite else None)
     buffer = make_replay_buffer(cfg.agent.buffer_size, cfg.agent.batch_size, writer)
-    keep = STORED_KEYS + (REWRITE_KEYS if fall else ())
-    if fall and not cfg.agent.rewrite:
-        keep = STORED_KEYS
+    keep = STORED_KEYS + (REWRITE_KEYS if writer is not None else ())
 
     # ---- state: fresh or resumed -------------------------------------------------------------
     state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
@@ -145,11 +144,28 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         logger.log_evaluation(evaluation, step=state["frames"])
         results = evaluation
     else:
-        results["recent_return"] = float(np.mean(window["return"])) if window["return"] else None
+        recent = list(window["return"])[-10:]
+        results["recent_return"] = float(np.mean(recent)) if recent else None
+        if not fall:
+            results["eval_return"] = evaluate_gym(env, actor, int(cfg.train.eval_episodes), device)
+            print(f"mean return of the policy's mean action over {cfg.train.eval_episodes} episodes: "
+                  f"{results['eval_return']:.1f} (last 10 training episodes: {results['recent_return']:.1f})")
+            logger.log({"eval/return": results["eval_return"]}, step=state["frames"])
         write_json_atomic(run_dir / "results.json", results)
     logger.finish()
     env.close()
     return results
+
+
+@torch.no_grad()
+def evaluate_gym(env, actor, episodes: int, device) -> float:
+    """Mean return of the policy's mean action over full episodes of a Gymnasium task."""
+    controller = policy_controller(actor, device)
+    returns = []
+    for _ in range(episodes):
+        rollout = env.rollout(100_000, controller.policy, break_when_any_done=True)
+        returns.append(float(rollout["next", "reward"].sum()))
+    return float(np.mean(returns))
 
 
 def _update(loss, optimizer, target_update, batch: TensorDictBase) -> dict[str, float]:
@@ -172,6 +188,7 @@ def _episode_stats(data: TensorDictBase, fall: bool, window: dict[str, deque], s
     state["episodes"] += int(done.sum())
     ret = ended.get("episode_reward").reshape(-1)
     window["return"].extend(ret.tolist())
+    state.setdefault("interval_returns", []).extend(ret.tolist())
     if fall:
         window["head_hit"].extend(ended["impacts", "hit"][:, 0].float().tolist())
         v = ended["impacts", "impact_velocity"][:, 0]
@@ -186,6 +203,9 @@ def _summary(sums, n, window, state, env_sps: float, ups: float) -> dict[str, fl
               "speed/env_steps_per_s": env_sps, "speed/updates_per_s": ups})
     if window["return"]:
         m["episode/return"] = float(np.mean(window["return"]))
+    if state.get("interval_returns"):
+        m["episode/return_interval"] = float(np.mean(state["interval_returns"]))
+        state["interval_returns"] = []
     if window["head_hit"]:
         m["episode/head_hit_rate"] = float(np.mean(window["head_hit"]))
     if window["head_velocity"]:
@@ -197,7 +217,7 @@ def _summary(sums, n, window, state, env_sps: float, ups: float) -> dict[str, fl
 
 def _one_line(m: dict[str, float], state: dict) -> str:
     parts = [f"step {state['frames']:>8d}", f"episodes {state['episodes']:>5d}"]
-    for key, label, fmt in (("episode/return", "return", "{:8.2f}"), ("episode/head_hit_rate", "head-hit", "{:5.2f}"),
+    for key, label, fmt in (("episode/return_interval", "return", "{:8.2f}"), ("episode/head_hit_rate", "head-hit", "{:5.2f}"),
                             ("train/alpha", "alpha", "{:.4f}"), ("train/loss_qvalue", "q-loss", "{:.4f}"),
                             ("speed/env_steps_per_s", "env/s", "{:6.0f}"), ("speed/updates_per_s", "upd/s", "{:5.1f}")):
         if key in m:

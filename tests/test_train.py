@@ -118,6 +118,14 @@ def test_bad_training_config_names_the_key(make_cfg, override, key):
         validate(make_cfg(override))
 
 
+def test_a_missing_value_is_named(make_cfg):
+    from omegaconf import MISSING, OmegaConf
+    cfg = make_cfg()
+    OmegaConf.update(cfg, "direction.min_entropy", MISSING)
+    with pytest.raises(ConfigError, match="missing value for direction.min_entropy"):
+        validate(cfg)
+
+
 def test_policy_evaluation_needs_a_checkpoint(make_cfg):
     with pytest.raises(ConfigError, match="controller=policy needs checkpoint"):
         validate(make_cfg("task=evaluate", "controller=policy"))
