@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
@@ -38,8 +39,17 @@ def save_atomic(obj: Any, path: str | Path) -> Path:
     return write_atomic(path, lambda tmp: torch.save(obj, tmp))
 
 
+_NUMBER_LIST = re.compile(r"\[\s*(-?[\d.eE+-]+(?:,\s*-?[\d.eE+-]+)*)\s*\]")
+
+
+def dumps(data: Any) -> str:
+    """Indented JSON with lists of numbers on one line (time series stay readable and small)."""
+    return _NUMBER_LIST.sub(lambda m: "[" + ", ".join(x.strip() for x in m.group(1).split(",")) + "]",
+                            json.dumps(data, indent=2))
+
+
 def write_json_atomic(path: str | Path, data: Any) -> Path:
-    return write_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2)))
+    return write_atomic(path, lambda tmp: Path(tmp).write_text(dumps(data)))
 
 
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> Any:

@@ -16,6 +16,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from safefall.falls import DIRECTIONS, FallRanges
 from safefall.model import PhysicsOptions
 from safefall.reward import RewardWeights
+from safefall.rubric import RubricConfig
 
 CONTROLLERS = ("locked", "freed", "policy")
 TASKS = ("train", "evaluate")
@@ -101,6 +102,7 @@ class TaskConfig:
     name: str = MISSING  # train | evaluate
     control_hz: float = 1000.0  # evaluation rate: the exoskeleton's 1 kHz, used for the test cases (4.2)
     substeps: int = 1  # evaluation timestep 1 ms at 1 kHz
+    series_hz: float = 100.0  # rate of the time series stored in results.json for plots
 
 
 @dataclass
@@ -160,6 +162,8 @@ class Config:
     resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
     checkpoint: Optional[str] = None  # controller=policy: a run dir, controller folder or policy/ checkpoint file
     cases: Optional[str] = None  # YAML/JSON file of falls to evaluate instead of the nine test cases
+    baseline: Optional[str] = "locked"  # controller the evaluation figures compare against (null: none)
+    rubric: RubricConfig = field(default_factory=RubricConfig)  # thresholds of the computed E1-E6
 
 
 def register_configs() -> None:
@@ -231,6 +235,9 @@ def validate(cfg: Any) -> None:
         raise ConfigError("controller=policy needs checkpoint=PATH (a run directory, a controller folder "
                           "or a policy.pt / checkpoint file)")
     positive("threads", cfg.threads, strict=False)
+    if cfg.get("baseline") is not None:
+        choice("baseline", cfg.baseline, ("locked", "freed"))
+    positive("task.series_hz", cfg.task.series_hz)
     positive("controller.stiffness", cfg.controller.stiffness, strict=False)
     positive("controller.damping", cfg.controller.damping, strict=False)
     positive("task.control_hz", cfg.task.control_hz)

@@ -140,8 +140,7 @@ class FallEnv(EnvBase):
         self._head_prev = np.zeros(n)
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._layout, self._width = _float_layout()
-        self._force_buf = np.zeros(6)
-        self._vel_buf = np.zeros(6)
+        self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
         self._make_specs()
         self.rng = np.random.default_rng(seed)
         if seed is not None:
@@ -184,6 +183,22 @@ class FallEnv(EnvBase):
 
     def total_mass(self) -> np.ndarray:
         return np.array([mujoco.mj_getTotalmass(m) for m in self.models])
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """What evaluation records beyond the step outputs, for every fall: the lowest centre
+        height of each Table 2 part [N, 12], the actuated joints' angles and speeds [N, 8], and
+        the torso's linear velocity in the world frame [N, 3]."""
+        h = self.humanoid
+        torso = self.models[0].body("torso").id
+        heights = np.stack([h.part_heights(d) for d in self.datas])
+        q = np.stack([d.qpos[h.actuated_qpos] for d in self.datas])
+        qd = np.stack([d.qvel[h.actuated_dof] for d in self.datas])
+        vel = np.empty((self.num_envs, 3))
+        buf = np.zeros(6)
+        for i, (m, d) in enumerate(zip(self.models, self.datas)):
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, torso, buf, 0)
+            vel[i] = buf[3:]
+        return {"part_heights": heights, "actuator_pos": q, "actuator_vel": qd, "torso_velocity": vel}
 
     # ---- reset -------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -242,11 +257,11 @@ class FallEnv(EnvBase):
         action = np.clip(action, -1.0, 1.0)
         weighted_force = np.zeros(self.num_envs)
         for i in range(self.num_envs):
-            weighted_force[i] = self._advance(i, action[i])
+            weighted_force[i] = self._advance(i, action[i], self._buf)
         self._step_count += 1
         return self._observe(action, weighted_force, self._step_count >= self.max_steps, step=True)
 
-    def _advance(self, i: int, action: np.ndarray) -> float:
+    def _advance(self, i: int, action: np.ndarray, buf: np.ndarray) -> float:
         """Run one control step of fall i; record impacts; return the peak Table-2-weighted floor force."""
         m, d, h = self.models[i], self.datas[i], self.humanoid
         d.ctrl[:] = action if self.actuation == "motors" else 0.0
@@ -256,12 +271,12 @@ class FallEnv(EnvBase):
         for _ in range(self.substeps):
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
-            approach = self._approach_speeds(m, d, contacts, parts, geoms, hit) if len(contacts) else {}
+            approach = self._approach_speeds(m, d, contacts, parts, geoms, hit, buf[6:]) if len(contacts) else {}
             mujoco.mj_step2(m, d)  # constraint forces, then integration
             total = 0.0
             t = d.time - m.opt.timestep
             for c, part in zip(contacts, parts):
-                force = h.normal_force(d, c, self._force_buf)
+                force = h.normal_force(d, c, buf[:6])
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
@@ -275,14 +290,14 @@ class FallEnv(EnvBase):
                 "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
         return peak
 
-    def _approach_speeds(self, m, d, contacts, parts, geoms, hit) -> dict[int, float]:
+    def _approach_speeds(self, m, d, contacts, parts, geoms, hit, buf: np.ndarray) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
         out: dict[int, float] = {}
         for c, part, geom in zip(contacts, parts, geoms):
             if hit[part]:
                 continue
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, geom, self._vel_buf, 0)
-            ang, lin = self._vel_buf[:3], self._vel_buf[3:]
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, geom, buf, 0)
+            ang, lin = buf[:3], buf[3:]
             v = lin + np.cross(ang, d.contact.pos[c] - d.geom_xpos[geom])
             out[int(part)] = max(out.get(int(part), 0.0), float(-v[2]))
         return out

@@ -12,19 +12,28 @@ result is the ``results.json`` of the run directory:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
 from safefall.config import fall_ranges
 from safefall.factory import make_environment, zero_policy
-from safefall.falls import FallSpec, FixedFalls, load_falls, test_cases
+from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
+from safefall.model import ACTUATED_JOINTS, PART_NAMES, joint_ranges_deg
+from safefall.rubric import RubricConfig, score_case
+
+
+def joint_ranges_rad(joint: str) -> tuple[float, float]:
+    lo, hi = joint_ranges_deg([joint])[joint]
+    return float(np.radians(lo)), float(np.radians(hi))
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
 
@@ -107,23 +116,39 @@ def evaluation_falls(cfg: Any) -> list[FallSpec]:
 
 @torch.no_grad()
 def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, control_hz: float,
-              substeps: int, seed: int, device: str = "cpu") -> dict[str, dict[str, Any]]:
-    """Run every fall to the end of its episode in one batched env; return each case's impacts."""
+              substeps: int, seed: int, device: str = "cpu", record: bool = False,
+              input_scale: torch.Tensor | None = None) -> tuple[dict[str, dict[str, Any]], list[dict] | None]:
+    """Run every fall to the end of its episode in one batched env, one batched policy call per
+    control step. Returns each fall's impacts (by name) and, with ``record``, each fall's full-rate
+    time series (``t``, actuator torques, angles and speeds, part heights, torso velocity)."""
     env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
-                           randomise_mass=False, seed=seed, device=device)
+                           randomise_mass=False, seed=seed, device=device, input_scale=input_scale)
+    base = env.base_env
     td = env.reset()
-    for _ in range(env.base_env.max_steps):
-        td = step_mdp(env.step(controller.policy(td)))
-    rec = env.base_env.impacts
+    frames: list[dict[str, np.ndarray]] = []
+    for _ in range(base.max_steps):
+        td = env.step(controller.policy(td))
+        if record:
+            snap = base.snapshot()
+            snap["actuator_torque"] = td["next", "actuator_torque"].numpy().astype(np.float64)
+            snap["t"] = td["next", "time"].numpy()[:, 0].astype(np.float64)
+            frames.append(snap)
+        td = step_mdp(td)
+    rec = base.impacts
     cases = {}
     for i, fall in enumerate(falls):
         case = summarise(rec.max_force[i], rec.impact_velocity[i], rec.hit[i], rec.first_contact_s[i])
         case["fall"] = fall.to_dict()
         cases[fall.name] = case
+    series = None
+    if record:
+        stacked = {k: np.stack([f[k] for f in frames], 1) for k in frames[0]}  # [N, T, ...]
+        series = [{k: v[i] for k, v in stacked.items()} | {"first_contact_s": rec.first_contact_s[i].copy()}
+                  for i in range(len(falls))]
     env.close()
-    return cases
+    return cases, series
 
 
 def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -132,14 +157,47 @@ def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
             "max_head_impact_velocity_mps": max(head_v) if head_v else None}
 
 
+def decimate(series: dict[str, np.ndarray], every: int) -> dict[str, Any]:
+    """The plotted part of a case's time series, every ``every``-th sample, as JSON lists."""
+    return {"t": series["t"][::every].round(4).tolist(),
+            "actuator_torque": series["actuator_torque"][::every].round(2).tolist(),
+            "part_heights": {p: series["part_heights"][::every, i].round(4).tolist() for i, p in enumerate(PART_NAMES)}}
+
+
+def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec]) -> dict[str, Any]:
+    """Impacts, rubric (E1-E6) and plot time series of one controller on ``falls``.
+
+    The falls run together with their arms-at-the-sides variants (for E6) in one batched env."""
+    side = [replace(f, name=f"{f.name}#arms_side", arms=arm_pose("side")) for f in falls]
+    env_cfg = controller.env_cfg or cfg.env
+    every = max(1, int(round(cfg.task.control_hz / cfg.task.series_hz)))
+    cases, series = run_falls(env_cfg, controller, falls + side, control_hz=cfg.task.control_hz,
+                              substeps=cfg.task.substeps, seed=cfg.seed, device=cfg.device, record=True)
+    rubric_cfg = RubricConfig(**cfg.rubric) if cfg.get("rubric") else RubricConfig()
+    ranges = np.array([joint_ranges_rad(j) for j in ACTUATED_JOINTS])
+    out = {}
+    for i, fall in enumerate(falls):
+        case = cases[fall.name]
+        case["rubric"] = score_case(series[i], case, series[i]["first_contact_s"], ranges,
+                                    cases[side[i].name]["head_hit"], rubric_cfg)
+        case["timeseries"] = decimate(series[i], every)
+        out[fall.name] = case
+    return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
+            "seed": int(cfg.seed), "cases": out, "summary": summary(out)}
+
+
 def evaluate(cfg: Any, controller: Controller | None = None) -> dict[str, Any]:
-    """The nine-case (or file) evaluation of ``cfg.controller`` as the results.json dict."""
+    """The nine-case (or file) evaluation of ``cfg.controller`` as the results.json dict; with
+    ``baseline`` (locked by default) the baseline's evaluation of the same falls sits under
+    ``"baseline"`` for the comparison figures."""
     controller = controller or make_controller(cfg)
     falls = evaluation_falls(cfg)
-    cases = run_falls(controller.env_cfg or cfg.env, controller, falls, control_hz=cfg.task.control_hz, substeps=cfg.task.substeps,
-                      seed=cfg.seed, device=cfg.device)
-    return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
-            "seed": int(cfg.seed), "cases": cases, "summary": summary(cases)}
+    results = evaluate_controller(cfg, controller, falls)
+    baseline = cfg.get("baseline")
+    if baseline and baseline != controller.name:
+        base_cfg = OmegaConf.merge(cfg, {"controller": {"name": baseline}})
+        results["baseline"] = evaluate_controller(base_cfg, make_controller(base_cfg), falls)
+    return results
 
 
 def format_table(results: dict[str, Any]) -> str:
@@ -159,4 +217,7 @@ def format_table(results: dict[str, Any]) -> str:
     s = results["summary"]
     lines.append(f"head hits: {s['head_hits']} of {s['cases']}; max head impact velocity: "
                  f"{v(s['max_head_impact_velocity_mps']).strip()} m/s (velocity toward the floor, forces in N)")
+    if all("rubric" in c for c in results["cases"].values()):
+        from safefall.rubric import rubric_table
+        lines += ["rubric (Table 4.2, computed):", rubric_table(results)]
     return "\n".join(lines)

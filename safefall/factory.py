@@ -38,7 +38,8 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         physics=physics_options(env_cfg.physics), reward_weights=reward_weights(env_cfg.reward),
         actuation=actuation, locked_stiffness=locked_stiffness, locked_damping=locked_damping,
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
-        contact_force_threshold_n=float(env_cfg.contact_force_threshold_n), seed=seed, device=device,
+        contact_force_threshold_n=float(env_cfg.contact_force_threshold_n), 
+        seed=seed, device=device,
     )
     transforms = []
     if env_cfg.randomise_mass if randomise_mass is None else randomise_mass:
