@@ -19,7 +19,7 @@ from safefall.reward import RewardWeights
 from safefall.rubric import RubricConfig
 
 CONTROLLERS = ("locked", "freed", "policy")
-TASKS = ("train", "evaluate")
+TASKS = ("train", "evaluate", "generalise", "noise", "summarise", "render")
 WANDB_MODES = ("offline", "online", "disabled")
 
 
@@ -148,6 +148,37 @@ class WandbConfig:
 
 
 @dataclass
+class GeneraliseConfig:
+    """The sweep of section 4.2 (Figures 5.15/5.16): 72 directions x 8 strengths x 3 arm poses."""
+    step_deg: float = 5.0  # fall direction step over 360 deg
+    strengths: int = 8  # increasingly hard falls per direction
+    tilt_deg: list[float] = field(default_factory=lambda: [2.5, 2.5])  # start, step
+    velocity_mps: list[float] = field(default_factory=lambda: [0.25, 0.05])  # start, step
+    angular_velocity_radps: list[float] = field(default_factory=lambda: [0.5, 0.1])  # start, step
+    arm_poses: list[str] = field(default_factory=lambda: ["mid", "side", "back"])  # T0, T_AS, T_AB arms
+    mass_kg: float = 80.0
+    batch: int = 0  # falls per batched env in each worker; 0 = all of the worker's falls at once
+    workers: int = 0  # processes sharing the sweep; 0 = one per CPU core
+    baseline: bool = True  # sweep the baseline too (for its polar plot)
+
+
+@dataclass
+class NoiseConfig:
+    draws: int = 20  # independent noise draws per test case (Appendix A used one)
+    fraction: float = 0.02  # standard deviation as a fraction of each input's max |value| (Eq. 1)
+
+
+@dataclass
+class RenderConfig:
+    case: str = "T0"  # test case to film
+    fps: float = 50.0
+    width: int = 480
+    height: int = 360
+    camera: str = "side"  # side | front (cameras of the MJCF)
+    filmstrip_s: list[float] = field(default_factory=lambda: [0.0, 0.2, 0.4, 0.6, 0.8, 1.2])
+
+
+@dataclass
 class Config:
     env: Any = MISSING  # EnvConfig (env=fall) or GymEnvConfig (env=gym)
     direction: DirectionConfig = field(default_factory=DirectionConfig)
@@ -164,6 +195,10 @@ class Config:
     cases: Optional[str] = None  # YAML/JSON file of falls to evaluate instead of the nine test cases
     baseline: Optional[str] = "locked"  # controller the evaluation figures compare against (null: none)
     rubric: RubricConfig = field(default_factory=RubricConfig)  # thresholds of the computed E1-E6
+    generalise: GeneraliseConfig = field(default_factory=GeneraliseConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    summary_dir: Optional[str] = None  # task=summarise: the multirun directory to summarise
 
 
 def register_configs() -> None:
@@ -238,6 +273,19 @@ def validate(cfg: Any) -> None:
     if cfg.get("baseline") is not None:
         choice("baseline", cfg.baseline, ("locked", "freed"))
     positive("task.series_hz", cfg.task.series_hz)
+    positive("generalise.step_deg", cfg.generalise.step_deg)
+    positive("generalise.strengths", cfg.generalise.strengths)
+    positive("generalise.batch", cfg.generalise.batch, strict=False)
+    positive("generalise.workers", cfg.generalise.workers, strict=False)
+    for pose in cfg.generalise.arm_poses:
+        choice("generalise.arm_poses[]", pose, ("mid", "side", "back"))
+    positive("noise.draws", cfg.noise.draws)
+    positive("noise.fraction", cfg.noise.fraction)
+    positive("render.fps", cfg.render.fps)
+    if cfg.task.name == "summarise" and not cfg.summary_dir:
+        raise ConfigError("task=summarise needs summary_dir=DIR (a multirun directory holding results.json files)")
+    if cfg.task.name in ("generalise", "noise", "render") and cfg.controller.name == "policy" and not cfg.checkpoint:
+        raise ConfigError(f"task={cfg.task.name} controller=policy needs checkpoint=PATH")
     positive("controller.stiffness", cfg.controller.stiffness, strict=False)
     positive("controller.damping", cfg.controller.damping, strict=False)
     positive("task.control_hz", cfg.task.control_hz)

@@ -27,7 +27,7 @@ from safefall.config import fall_ranges
 from safefall.factory import make_environment, zero_policy
 from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
-from safefall.model import ACTUATED_JOINTS, PART_NAMES, joint_ranges_deg
+from safefall.model import ACTUATED_JOINTS, PART_NAMES, joint_ranges_deg, load_model
 from safefall.rubric import RubricConfig, score_case
 
 
@@ -175,11 +175,12 @@ def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec])
                               substeps=cfg.task.substeps, seed=cfg.seed, device=cfg.device, record=True)
     rubric_cfg = RubricConfig(**cfg.rubric) if cfg.get("rubric") else RubricConfig()
     ranges = np.array([joint_ranges_rad(j) for j in ACTUATED_JOINTS])
+    peak_torque = load_model().actuator_gear[:, 0].copy()
     out = {}
     for i, fall in enumerate(falls):
         case = cases[fall.name]
         case["rubric"] = score_case(series[i], case, series[i]["first_contact_s"], ranges,
-                                    cases[side[i].name]["head_hit"], rubric_cfg)
+                                    cases[side[i].name]["head_hit"], rubric_cfg, peak_torque)
         case["timeseries"] = decimate(series[i], every)
         out[fall.name] = case
     return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),

@@ -37,7 +37,7 @@ def sweep_group(cfg: Any) -> str | None:
 class Logger:
     """Thin wrapper so the training loop does not care whether W&B is on."""
 
-    def __init__(self, cfg: Any, run_dir: Path, resume_id: str | None = None):
+    def __init__(self, cfg: Any, run_dir: Path, resume_id: str | None = None, name: str | None = None):
         self.run = None
         self.run_id = resume_id
         if cfg.wandb.mode == "disabled":
@@ -45,7 +45,7 @@ class Logger:
         import wandb
 
         self.run = wandb.init(
-            project=cfg.wandb.project, entity=cfg.wandb.entity, group=sweep_group(cfg), name=run_name(cfg),
+            project=cfg.wandb.project, entity=cfg.wandb.entity, group=sweep_group(cfg), name=name or run_name(cfg),
             tags=list(cfg.wandb.tags), config=OmegaConf.to_container(cfg, resolve=True), mode=cfg.wandb.mode,
             dir=str(run_dir), id=resume_id, resume="allow" if resume_id else None, reinit="finish_previous",
         )
@@ -55,8 +55,8 @@ class Logger:
         if self.run is not None:
             self.run.log(metrics, step=step)
 
-    def log_evaluation(self, results: dict[str, Any], step: int) -> None:
-        """The nine-case evaluation as a W&B table (one row per case) and summary numbers."""
+    def log_evaluation(self, results: dict[str, Any], step: int, figures: list[Path] = ()) -> None:
+        """The nine-case evaluation as a W&B table (one row per case), summary numbers and figures."""
         if self.run is None:
             return
         import wandb
@@ -70,8 +70,10 @@ class Logger:
                            cat["head"]["max_force_N"], cat["torso_waist"]["max_force_N"],
                            cat["pelvis_thighs_upper_arms"]["max_force_N"], cat["shins_knees_lower_arms"]["max_force_N"])
         s = results["summary"]
-        self.run.log({"eval/test_cases": table, "eval/head_hits": s["head_hits"],
-                      "eval/max_head_impact_velocity_mps": s["max_head_impact_velocity_mps"] or 0.0}, step=step)
+        logged = {"eval/test_cases": table, "eval/head_hits": s["head_hits"],
+                  "eval/max_head_impact_velocity_mps": s["max_head_impact_velocity_mps"] or 0.0}
+        logged.update({f"eval/figures/{Path(f).stem}": wandb.Image(str(f)) for f in figures})
+        self.run.log(logged, step=step)
 
     def finish(self) -> None:
         if self.run is not None:

@@ -136,7 +136,8 @@ def polar_head_impact(sweep: dict, quantity: str = "head_max_force_N"):
     """Head impact over fall direction (angle) and strength (radius: initial speed), one panel
     per arm pose (Figures 5.15 / 5.16)."""
     poses = sweep["arm_poses"]
-    fig, axes = plt.subplots(1, len(poses), subplot_kw={"projection": "polar"}, figsize=(5 * len(poses), 4.6))
+    fig, axes = plt.subplots(1, len(poses), subplot_kw={"projection": "polar"}, figsize=(5.6 * len(poses), 5.0),
+                             gridspec_kw={"wspace": 0.35})
     axes = np.atleast_1d(axes)
     dirs = np.radians(np.asarray(sweep["directions_deg"]))
     speeds = np.asarray(sweep["velocities_mps"])
@@ -152,12 +153,15 @@ def polar_head_impact(sweep: dict, quantity: str = "head_max_force_N"):
         ds = speeds[1] - speeds[0] if len(speeds) > 1 else 0.05
         r = np.concatenate([speeds - ds / 2, [speeds[-1] + ds / 2]])
         mesh = ax.pcolormesh(theta, r, grid, cmap="viridis", vmin=0, vmax=vmax, shading="flat")
-        ax.set_title(f"arms {pose}", pad=12)
-        ax.set_theta_zero_location("N")  # forward up
-        ax.set_rlabel_position(135)
+        ax.set_title(f"arms {pose}", pad=14)
+        ax.set_theta_zero_location("N")  # forward up, the pilot's left (+90 deg) on the left
+        ax.set_ylim(0, r[-1])
+        ax.set_rticks([round(float(v), 2) for v in speeds[[0, len(speeds) // 2, -1]]])
+        ax.set_rlabel_position(112)
+        ax.tick_params(labelsize=8)
     label = "max head impact force (N)" if "force" in quantity else "head impact velocity (m/s)"
     fig.colorbar(mesh, ax=list(axes), shrink=0.8, label=label)
-    fig.suptitle(f"{sweep['controller']}: {label} by fall direction (0 deg = forward, up) and initial "
+    fig.suptitle(f"{sweep['controller']}: {label} by fall direction (angle; 0 deg = forward, up) and initial "
                  "speed (radius, m/s; tilt and rotation grow with it)")
     return fig
 

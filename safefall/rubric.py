@@ -12,8 +12,9 @@ reader can see, and change, what "close to the ground" or "jitter" means.
   3 if only distal limbs (and pelvis, thighs, shins, knees, arms, hands, feet) did.
 * **E3 Risk of head impact.** 1 if the head touched; 2 if the head's centre came below
   ``e3_margin_m`` (0.3 m, the c_h of Eq. 4.6); 3 otherwise.
-* **E4 Smoothness.** Jitter = the share of the actuator torques' power above ``e4_cutoff_hz``
-  (15 Hz), pooled over actuators. "During" the fall runs to rest, the first moment after the
+* **E4 Smoothness.** Jitter = the RMS of the actuator torques' content above ``e4_cutoff_hz``
+  (15 Hz) as a fraction of the motor's peak torque, the largest over the 8 motors (2 % of 70 Nm
+  is 1.4 Nm of ripple). "During" the fall runs to rest, the first moment after the
   first non-foot contact when the torso moves slower than ``rest_speed_mps``; "after" is the rest
   of the episode. Both below ``e4_jitter``: 3; only during: 2; otherwise 1.
 * **E5 Realistic / natural fall.** From the actuated joints: the share of time any is within
@@ -43,7 +44,7 @@ class RubricConfig:
     e1_slightly: float = 1.5  # ... at or below this: contact slows it somewhat
     e3_margin_m: float = 0.3  # head centre height counted "close to the ground"
     e4_cutoff_hz: float = 15.0  # torque content above this is jitter
-    e4_jitter: float = 0.1  # largest share of torque power above the cut-off that is smooth
+    e4_jitter: float = 0.02  # largest high-frequency torque RMS, as a fraction of peak torque, that is smooth
     rest_speed_mps: float = 0.1  # torso speed below which the fall has come to rest
     e5_near_limit_deg: float = 5.0  # within this of a range end counts as "at the limit"
     e5_beyond_deg: float = 2.0  # this far past a range end is forced hyperextension/flexion
@@ -67,22 +68,26 @@ def _rest_index(t: np.ndarray, torso_speed: np.ndarray, t_contact: float | None,
     return int(after[0]) if after.size else len(t)
 
 
-def jitter(torque: np.ndarray, dt: float, cutoff_hz: float) -> float:
-    """Share of the (de-meaned) torque power above ``cutoff_hz``, pooled over actuators."""
+def jitter(torque: np.ndarray, dt: float, cutoff_hz: float, peak_torque: np.ndarray) -> float:
+    """RMS of the torque content above ``cutoff_hz`` as a fraction of each motor's peak torque,
+    the largest over the actuators (0 for segments too short to tell)."""
     if torque.shape[0] < 8:
         return 0.0
-    x = torque - torque.mean(0)
-    power = np.abs(np.fft.rfft(x, axis=0)) ** 2
-    freq = np.fft.rfftfreq(x.shape[0], dt)
-    total = power[1:].sum()
-    return float(power[freq > cutoff_hz].sum() / total) if total > 1e-12 else 0.0
+    spectrum = np.fft.rfft(torque - torque.mean(0), axis=0)
+    spectrum[np.fft.rfftfreq(torque.shape[0], dt) <= cutoff_hz] = 0.0
+    high = np.fft.irfft(spectrum, n=torque.shape[0], axis=0)
+    return float((np.sqrt((high ** 2).mean(0)) / peak_torque).max())
 
 
 def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contact_s: np.ndarray,
-               joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig()) -> dict:
+               joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig(),
+               peak_torque: np.ndarray | None = None) -> dict:
     """E1-E6 of one fall. ``series`` holds full-rate arrays ``t`` [T], ``actuator_torque``,
     ``actuator_pos``, ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3];
-    ``joint_ranges`` is [8, 2] in radians; ``case`` is the fall's results.json entry."""
+    ``joint_ranges`` is [8, 2] in radians; ``peak_torque`` [8] the motors' gears (Table 4.1 by
+    default); ``case`` is the fall's results.json entry."""
+    if peak_torque is None:
+        peak_torque = np.array([100.0, 70.0, 70.0, 100.0] * 2)
     t = series["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     t_contact = _first_contact(first_contact_s)
@@ -107,8 +112,8 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
     e3 = 1 if case["head_hit"] else 2 if head_min < cfg.e3_margin_m else 3
 
     rest = _rest_index(t, speed, t_contact, cfg)
-    during = jitter(series["actuator_torque"][:rest], dt, cfg.e4_cutoff_hz)
-    after = jitter(series["actuator_torque"][rest:], dt, cfg.e4_cutoff_hz)
+    during = jitter(series["actuator_torque"][:rest], dt, cfg.e4_cutoff_hz, peak_torque)
+    after = jitter(series["actuator_torque"][rest:], dt, cfg.e4_cutoff_hz, peak_torque)
     metrics.update(e4_jitter_during=during, e4_jitter_after=after, rest_s=float(t[min(rest, len(t) - 1)]))
     e4 = 3 if during < cfg.e4_jitter and after < cfg.e4_jitter else 2 if during < cfg.e4_jitter else 1
 

@@ -5,14 +5,15 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from safefall.checkpoint import CheckpointError, write_json_atomic
 from safefall.config import ConfigError, validate
-from safefall.evaluate import evaluate, format_table
+from safefall.evaluate import evaluate, format_table, make_controller
 from safefall.falls import FallFileError
 
 
@@ -42,6 +43,84 @@ def set_threads(cfg: DictConfig) -> int:
     return threads
 
 
+def _baseline(cfg: DictConfig):
+    if not cfg.get("baseline") or cfg.baseline == cfg.controller.name:
+        return None
+    return make_controller(OmegaConf.merge(cfg, {"controller": {"name": cfg.baseline}}))
+
+
+def task_evaluate(cfg: DictConfig, out: Path) -> dict[str, Any]:
+    from safefall.logger import Logger
+    from safefall.plots import evaluation_figures
+
+    results = evaluate(cfg)
+    write_json_atomic(out / "results.json", results)
+    figures = evaluation_figures(results, out / "figures")
+    print(format_table(results))
+    logger = Logger(cfg, out, name=f"evaluate-{results['controller']}-{results['direction']}")
+    logger.log_evaluation(results, step=0, figures=figures)
+    logger.finish()
+    print(f"results and figures written to {out}")
+    return results
+
+
+def task_generalise(cfg: DictConfig, out: Path) -> None:
+    from safefall.plots import polar_head_impact, save
+    from safefall.sweeps import generalise, write_sweep
+
+    controllers = [make_controller(cfg)]
+    if cfg.generalise.baseline and (b := _baseline(cfg)) is not None:
+        controllers.append(b)
+    for controller in controllers:
+        sweep = generalise(cfg, controller)
+        name = f"generalise_{controller.name}"
+        write_sweep(sweep, out, name)
+        for quantity in ("head_max_force_N", "head_impact_velocity_mps"):
+            save(polar_head_impact(sweep, quantity), out / "figures" / f"{name}_{quantity}.png")
+        s = sweep["summary"]
+        print(f"{controller.name}: {s['falls']} falls at {sweep['control_hz']:g} Hz in {sweep['wall_clock_s']:.1f} s; "
+              f"head hits {s['head_hits']} ({s['head_hit_rate']:.0%})")
+    print(f"sweep written to {out}")
+
+
+def task_noise(cfg: DictConfig, out: Path) -> None:
+    from safefall.sweeps import noise_robustness
+
+    result = noise_robustness(cfg, make_controller(cfg))
+    write_json_atomic(out / "noise.json", result)
+    print(f"{result['controller']} {result['direction']}: {result['draws']} draws of "
+          f"{result['noise_fraction']:.0%} input noise")
+    print(f"{'case':6s} {'head hits':>10s} {'head v mean [min, max] m/s':>30s} {'noise-free':>10s}")
+    for name, c in result["cases"].items():
+        v = c["categories"]["head"]["impact_velocity_mps"]
+        clean = c["noise_free"]["head"]["impact_velocity_mps"]
+        print(f"{name:6s} {c['head_hits']:>4d} of {c['draws']:<3d} {v['mean']:>10.2f} [{v['min']:.2f}, {v['max']:.2f}]"
+              f" {'-' if clean is None else f'{clean:.2f}':>12s}")
+    print(f"written to {out / 'noise.json'}")
+
+
+def task_summarise(cfg: DictConfig, out: Path) -> None:
+    from safefall.plots import save, seed_summary
+    from safefall.sweeps import format_seed_table, seed_table
+
+    table = seed_table(cfg.summary_dir)
+    write_json_atomic(out / "summary.json", table)
+    save(seed_summary(table), out / "figures" / "seed_summary.png")
+    print(format_seed_table(table))
+    print(f"summary written to {out}")
+
+
+def task_render(cfg: DictConfig, out: Path) -> None:
+    from safefall.evaluate import evaluation_falls
+    from safefall.render import render_comparison
+
+    falls = {f.name: f for f in evaluation_falls(cfg)}
+    if cfg.render.case not in falls:
+        raise ConfigError(f"render.case={cfg.render.case!r} is not a case; choose one of {list(falls)}")
+    paths = render_comparison(cfg, make_controller(cfg), _baseline(cfg), falls[cfg.render.case], out / "figures")
+    print("written: " + ", ".join(str(p) for p in paths))
+
+
 def run_task(cfg: DictConfig) -> None:
     try:
         validate(cfg)
@@ -49,20 +128,15 @@ def run_task(cfg: DictConfig) -> None:
         sys.exit(f"safefall: configuration error: {err}")
     set_threads(cfg)
     torch.manual_seed(cfg.seed)
+    out = run_dir()
     try:
-        if cfg.task.name == "evaluate":
-            results = evaluate(cfg)
-            out = run_dir() / "results.json"
-            write_json_atomic(out, results)
-            print(format_table(results))
-            print(f"results written to {out}")
-        elif cfg.task.name == "train":
+        if cfg.task.name == "train":
             from safefall.train import train
 
-            directory = run_dir()
-            train(cfg, directory)
-            print(f"run directory: {directory}")
-    except FallFileError as err:
-        sys.exit(f"safefall: bad fall file: {err}")
-    except CheckpointError as err:
-        sys.exit(f"safefall: checkpoint error: {err}")
+            train(cfg, out)
+            print(f"run directory: {out}")
+        else:
+            {"evaluate": task_evaluate, "generalise": task_generalise, "noise": task_noise,
+             "summarise": task_summarise, "render": task_render}[cfg.task.name](cfg, out)
+    except (FallFileError, CheckpointError, ConfigError, FileNotFoundError) as err:
+        sys.exit(f"safefall: {type(err).__name__}: {err}")

@@ -29,6 +29,7 @@ from safefall.factory import (fall_input_scale, gym_input_scale, make_collector,
                               make_gym_environment)
 from safefall.falls import FallSampler
 from safefall.logger import Logger, Progress
+from safefall.plots import evaluation_figures
 from safefall.replay import RewardRewritingWriter, make_replay_buffer
 from safefall.reward import TERMS
 
@@ -141,7 +142,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         evaluation["train"] = results["train"]
         write_json_atomic(run_dir / "results.json", evaluation)
         print(format_table(evaluation))
-        logger.log_evaluation(evaluation, step=state["frames"])
+        figures = evaluation_figures(evaluation, run_dir / "figures")
+        logger.log_evaluation(evaluation, step=state["frames"], figures=figures)
         results = evaluation
     else:
         recent = list(window["return"])[-10:]

@@ -1,11 +1,15 @@
 """Shared helpers: real MuJoCo, small sizes."""
 
-from pathlib import Path
+import os
 
-import pytest
-from hydra import compose, initialize_config_dir
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
-from safefall.config import register_configs
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+
+from safefall.config import register_configs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 register_configs()

@@ -1,0 +1,178 @@
+"""Evaluation and reporting: rubric, figures, sweep, noise, seed summary, video, notebook."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safefall.evaluate import evaluate
+from safefall.plots import evaluation_figures, polar_head_impact, save, seed_summary
+from safefall.rubric import CRITERIA, jitter, score_case
+from safefall.sweeps import format_seed_table, seed_table
+
+from conftest import ROOT
+
+T0 = ("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
+      " mass_kg: 80, arms: mid}\n")
+
+
+@pytest.fixture(scope="module")
+def locked_t0(tmp_path_factory):
+    from hydra import compose, initialize_config_dir
+    falls = tmp_path_factory.mktemp("falls") / "t0.yaml"
+    falls.write_text(T0)
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["task=evaluate", "controller=locked", "baseline=freed",
+                                                        f"cases={falls}", "env.episode_s=1.0"])
+    return evaluate(cfg)
+
+
+def test_locked_baseline_scores_e2_and_e3_at_one(locked_t0):
+    rubric = locked_t0["cases"]["T0"]["rubric"]
+    assert locked_t0["cases"]["T0"]["head_hit"]
+    assert rubric["E2"] == 1 and rubric["E3"] == 1 and rubric["E6"] == 1
+    assert set(CRITERIA) <= set(rubric) and all(rubric[e] in (1, 2, 3) for e in CRITERIA)
+
+
+def test_results_carry_time_series_and_the_baseline(locked_t0):
+    ts = locked_t0["cases"]["T0"]["timeseries"]
+    assert len(ts["t"]) == 100 and len(ts["actuator_torque"][0]) == 8  # 1 s at 100 Hz
+    assert set(ts["part_heights"]) >= {"head", "pelvis", "knee"}
+    assert locked_t0["baseline"]["controller"] == "freed"
+    # the locked torques are the lock's spring-damper torques, not zero
+    assert np.abs(np.asarray(ts["actuator_torque"])).max() > 1.0
+
+
+def test_evaluation_figures_are_written(locked_t0, tmp_path):
+    paths = evaluation_figures(locked_t0, tmp_path)
+    assert {p.name for p in paths} == {"impacts_T0.png", "impacts_by_category.png", "torques_T0.png", "rubric.png"}
+    assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def _series(n=1000, dt=1e-3, torque=None, head=1.0, torso_v=None):
+    t = np.arange(n) * dt
+    return {"t": t, "actuator_torque": np.zeros((n, 8)) if torque is None else torque,
+            "actuator_pos": np.full((n, 8), -0.5), "actuator_vel": np.zeros((n, 8)),
+            "part_heights": np.full((n, 12), head), "torso_velocity": np.zeros((n, 3)) if torso_v is None else torso_v}
+
+
+def _case(head_hit=False, torso=False):
+    return {"head_hit": head_hit, "categories": {"torso_waist": {"hit": torso}}}
+
+
+RANGES = np.tile([-2.0, 1.0], (8, 1))
+
+
+def test_jitter_is_the_high_frequency_rms_over_peak_torque():
+    t = np.arange(1000) * 1e-3
+    peak = np.full(8, 100.0)
+    slow = 30 * np.sin(2 * np.pi * 2 * t)[:, None].repeat(8, 1)
+    fast = slow + 5.0 * np.sin(2 * np.pi * 60 * t)[:, None]  # RMS 5 / sqrt(2) = 3.5 Nm of ripple
+    assert jitter(slow, 1e-3, 15.0, peak) < 1e-3
+    assert jitter(fast, 1e-3, 15.0, peak) == pytest.approx(5.0 / np.sqrt(2) / 100.0, rel=0.02)
+
+
+def test_e4_scores_jitter():
+    t = np.arange(1000) * 1e-3
+    fast = 10 * np.sin(2 * np.pi * 60 * t)[:, None].repeat(8, 1)
+    none = np.full(12, np.nan)
+    assert score_case(_series(), _case(), none, RANGES, False)["E4"] == 3
+    assert score_case(_series(torque=fast), _case(), none, RANGES, False)["E4"] == 1
+
+
+def test_e2_e3_e6_follow_contacts_and_head_height():
+    none = np.full(12, np.nan)
+    safe = score_case(_series(head=1.0), _case(), none, RANGES, arms_side_head_hit=False)
+    low = score_case(_series(head=0.2), _case(torso=True), none, RANGES, arms_side_head_hit=True)
+    assert (safe["E2"], safe["E3"], safe["E6"]) == (3, 3, 3)
+    assert (low["E2"], low["E3"], low["E6"]) == (2, 2, 2)
+
+
+def test_e5_penalises_joints_forced_past_their_limits():
+    s = _series()
+    s["actuator_pos"][:, 0] = 1.2  # 11 deg past the upper limit of 1.0 rad
+    assert score_case(s, _case(), np.full(12, np.nan), RANGES, False)["E5"] == 1
+
+
+def test_generalisation_sweep_covers_its_grid(tmp_path):
+    import subprocess
+    import sys
+    out = tmp_path / "gen"
+    proc = subprocess.run([sys.executable, "run.py", "task=generalise", "controller=freed", "generalise.step_deg=120",
+                           "generalise.strengths=2", "env.episode_s=0.3", f"hydra.run.dir={out}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    sweep = json.loads((out / "generalise_freed.json").read_text())
+    assert sweep["summary"]["falls"] == 3 * 2 * 3 == len(sweep["falls"])
+    assert {f["arms"] for f in sweep["falls"]} == {"mid", "side", "back"}
+    assert sweep["velocities_mps"] == pytest.approx([0.25, 0.30]) and sweep["tilts_deg"] == pytest.approx([2.5, 5.0])
+    assert (out / "generalise_locked.csv").read_text().count("\n") == 19  # header + 18 falls
+    assert (out / "figures" / "generalise_freed_head_max_force_N.png").stat().st_size > 10_000
+
+
+def test_polar_plot_reads_a_sweep(tmp_path):
+    sweep = {"controller": "x", "arm_poses": ["mid"], "directions_deg": [0, 90, 180, 270], "velocities_mps": [0.25, 0.3],
+             "falls": [{"arms": "mid", "strength": s, "direction_index": d, "head_max_force_N": float(s + d)}
+                       for s in range(2) for d in range(4)]}
+    assert save(polar_head_impact(sweep), tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_noise_robustness_reports_mean_min_max_over_draws(make_cfg, tmp_path):
+    from safefall.evaluate import make_controller
+    from safefall.sweeps import noise_robustness
+    cfg = make_cfg("task=noise", "controller=freed", "noise.draws=2", "env.episode_s=0.3", "env.probe_steps=200",
+                   "env.probe_envs=4", f"train.probe_cache_dir={tmp_path}")
+    result = noise_robustness(cfg, make_controller(cfg))
+    assert result["draws"] == 2 and len(result["cases"]) == 9
+    head = result["cases"]["T0"]["categories"]["head"]
+    assert head["max_force_N"]["min"] <= head["max_force_N"]["mean"] <= head["max_force_N"]["max"]
+
+
+def test_seed_summary_takes_median_min_max(tmp_path):
+    for seed, hits, v in ((0, 2, 3.0), (1, 4, 4.0), (2, 3, None)):
+        d = tmp_path / f"seed={seed}"
+        d.mkdir()
+        (d / "results.json").write_text(json.dumps({"controller": "policy", "direction": "forward", "cases": {},
+                                                    "summary": {"head_hits": hits, "max_head_impact_velocity_mps": v}}))
+    table = seed_table(tmp_path)
+    g = table["groups"]["policy forward"]
+    assert g["seeds"] == 3 and g["head_hits"] == {"median": 3.0, "min": 2.0, "max": 4.0}
+    assert g["max_head_impact_velocity_mps"] == {"median": 3.5, "min": 3.0, "max": 4.0}
+    assert "policy forward" in format_seed_table(table)
+    assert save(seed_summary(table), tmp_path / "s.png").exists()
+    with pytest.raises(FileNotFoundError, match="no results.json"):
+        seed_table(tmp_path / "seed=0" / "nothing")
+
+
+def test_render_writes_a_video_and_a_filmstrip(make_cfg, tmp_path):
+    from safefall.evaluate import evaluation_falls, make_controller
+    from safefall.render import render_comparison
+    cfg = make_cfg("task=render", "controller=freed", "env.episode_s=0.2", "task.control_hz=100", "render.fps=25",
+                   "render.width=160", "render.height=120", "render.filmstrip_s=[0.0,0.1]")
+    fall = evaluation_falls(cfg)[0]
+    try:
+        video, strip = render_comparison(cfg, make_controller(cfg), make_controller(
+            make_cfg("controller=locked")), fall, tmp_path)
+    except Exception as err:  # no OpenGL context on this machine
+        if "gl" in str(err).lower() or "egl" in str(err).lower():
+            pytest.skip(f"off-screen rendering unavailable: {err}")
+        raise
+    assert video.stat().st_size > 1000 and strip.stat().st_size > 5000
+
+
+def test_notebook_executes_headless(locked_t0, tmp_path):
+    import nbformat
+    from nbclient import NotebookClient
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps(locked_t0))
+    nb = nbformat.read(ROOT / "notebooks" / "impact_bars.ipynb", as_version=4)
+    os.environ["SAFEFALL_RESULTS"] = str(results)
+    os.environ["MPLBACKEND"] = "Agg"
+    try:
+        NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
+    finally:
+        os.environ.pop("SAFEFALL_RESULTS")
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "head hits 1 of 1" in text
