@@ -180,7 +180,7 @@ def seed_summary(table: dict):
         err = np.array([[m - (l if l is not None else m) for m, l in zip(med_a, lo)],
                         [(h if h is not None else m) - m for m, h in zip(med_a, hi)]], dtype=float)
         ax.bar(x, med_a, yerr=err, capsize=6, color=CONTROLLER)
-        ax.set_xticks(x, groups, rotation=20, ha="right")
+        ax.set_xticks(x, [f"{g} ({table['groups'][g]['seeds']} seeds)" for g in groups], rotation=20, ha="right")
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle("median over seeds, bars from min to max")
