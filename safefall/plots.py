@@ -16,13 +16,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
-import matplotlib
+import matplotlib.pyplot as plt  # headless machines fall back to the Agg backend by themselves
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from safefall.model import PART_NAMES  # noqa: E402
+from safefall.model import PART_NAMES
 
 CONTROLLER, BASELINE = "#ff7f0e", "#1f77b4"
 CATEGORY_LABELS = {"head": "head", "torso_waist": "torso and waist", "pelvis_thighs_upper_arms":

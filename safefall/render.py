@@ -45,9 +45,6 @@ def fall_frames(env_cfg: Any, controller: Controller, fall: FallSpec, *, control
 
 def _label(frame: np.ndarray, text: str) -> np.ndarray:
     """Burn a caption into the top-left corner (matplotlib's text rendering, no extra dependency)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     h, w = frame.shape[:2]
@@ -65,9 +62,6 @@ def render_comparison(cfg: Any, controller: Controller, baseline: Controller | N
                       out_dir: Path) -> list[Path]:
     """An MP4 of the fall (controller beside baseline) and a PNG filmstrip of key frames."""
     import imageio.v2 as imageio
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     r = cfg.render

@@ -169,10 +169,10 @@ def test_notebook_executes_headless(locked_t0, tmp_path):
     results.write_text(json.dumps(locked_t0))
     nb = nbformat.read(ROOT / "notebooks" / "impact_bars.ipynb", as_version=4)
     os.environ["SAFEFALL_RESULTS"] = str(results)
-    os.environ["MPLBACKEND"] = "Agg"
     try:
         NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
     finally:
         os.environ.pop("SAFEFALL_RESULTS")
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "head hits 1 of 1" in text
+    assert sum("image/png" in o.get("data", {}) for c in nb.cells for o in c.get("outputs", [])) == 2
