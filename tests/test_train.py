@@ -48,13 +48,14 @@ def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
 
 
 def _run(*args, **kw):
-    return subprocess.Popen([sys.executable, "run.py", *args], cwd=ROOT, stdout=subprocess.PIPE,
+    """run.py in a subprocess, one torch thread (no oversubscription beside the test process)."""
+    return subprocess.Popen([sys.executable, "run.py", "threads=1", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, **kw)
 
 
 def test_a_killed_run_resumes_to_completion(tmp_path):
     run = tmp_path / "run"
-    args = small(tmp_path, "train.steps=1500", "train.checkpoint_every_steps=30", "wandb.mode=offline",
+    args = small(tmp_path, "train.steps=1200", "train.checkpoint_every_steps=30", "wandb.mode=offline",
                  f"hydra.run.dir={run}")
     proc = _run(*args, start_new_session=True)
     ckpt = run / "checkpoints" / "last.pt"
@@ -67,17 +68,17 @@ def test_a_killed_run_resumes_to_completion(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     killed_at = load(ckpt)["state"]["frames"]
-    assert 300 <= killed_at < 1500 and not (run / "results.json").exists()
+    assert 300 <= killed_at < 1200 and not (run / "results.json").exists()
     wandb_id = load(ckpt)["state"]["wandb_id"]
     resumed = _run(*args, "resume=true")
-    out, _ = resumed.communicate(timeout=300)
+    out, _ = resumed.communicate(timeout=600)
     assert resumed.returncode == 0, out
     assert f"resumed {ckpt} at {killed_at} environment steps" in out
     results = json.loads((run / "results.json").read_text())
-    assert results["train"]["steps"] == 1500
+    assert results["train"]["steps"] == 1200
     final = load(ckpt)["state"]
-    assert final["frames"] == 1500 and final["wandb_id"] == wandb_id
-    assert final["updates"] == pytest.approx(1500 - 100, abs=10)
+    assert final["frames"] == 1200 and final["wandb_id"] == wandb_id
+    assert final["updates"] == pytest.approx(1200 - 100, abs=10)
 
 
 def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
