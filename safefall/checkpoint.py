@@ -59,6 +59,5 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> Any:
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # torch raises several types for truncated or foreign files
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a safefall checkpoint ({type(err).__name__}: "
-                              f"{str(err).splitlines()[0] if str(err) else ''}); delete it to start over, or "
-                              "point to another one") from None
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a safefall checkpoint ({type(err).__name__}); "
+                              "delete it to start over, or point to another one") from None
