@@ -49,7 +49,7 @@ def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
 
 def _run(*args, **kw):
     """run.py in a subprocess, one torch thread (no oversubscription beside the test process)."""
-    return subprocess.Popen([sys.executable, "run.py", "threads=1", *args], cwd=ROOT, stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "run.py", *args, "threads=1"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, **kw)
 
 
