@@ -27,13 +27,9 @@ from safefall.config import fall_ranges
 from safefall.factory import make_environment, zero_policy
 from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
-from safefall.model import ACTUATED_JOINTS, PART_NAMES, joint_ranges_deg, load_model
+from safefall.model import ACTUATED_JOINTS, PART_NAMES, default_humanoid
 from safefall.rubric import RubricConfig, score_case
 
-
-def joint_ranges_rad(joint: str) -> tuple[float, float]:
-    lo, hi = joint_ranges_deg([joint])[joint]
-    return float(np.radians(lo)), float(np.radians(hi))
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
 
@@ -174,13 +170,13 @@ def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec])
     cases, series = run_falls(env_cfg, controller, falls + side, control_hz=cfg.task.control_hz,
                               substeps=cfg.task.substeps, seed=cfg.seed, device=cfg.device, record=True)
     rubric_cfg = RubricConfig(**cfg.rubric) if cfg.get("rubric") else RubricConfig()
-    ranges = np.array([joint_ranges_rad(j) for j in ACTUATED_JOINTS])
-    peak_torque = load_model().actuator_gear[:, 0].copy()
+    humanoid = default_humanoid()
+    ranges = np.array([humanoid.joint_ranges[j] for j in ACTUATED_JOINTS])
     out = {}
     for i, fall in enumerate(falls):
         case = cases[fall.name]
         case["rubric"] = score_case(series[i], case, series[i]["first_contact_s"], ranges,
-                                    cases[side[i].name]["head_hit"], rubric_cfg, peak_torque)
+                                    cases[side[i].name]["head_hit"], rubric_cfg, humanoid.gear)
         case["timeseries"] = decimate(series[i], every)
         out[fall.name] = case
     return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),

@@ -177,9 +177,6 @@ class FixedFalls:
             raise ValueError("FixedFalls needs at least one fall")
         self.falls = list(falls)
 
-    def __len__(self) -> int:
-        return len(self.falls)
-
     def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray) -> list[FallSpec]:
         return [self.falls[int(s) % len(self.falls)] for s in slots]
 

@@ -242,7 +242,7 @@ class Humanoid:
 
 def joint_ranges_deg(names: Sequence[str]) -> dict[str, tuple[float, float]]:
     """Ranges in degrees of the named joints of the default model (for fall sampling and validation)."""
-    ranges = _default_humanoid().joint_ranges
+    ranges = default_humanoid().joint_ranges
     unknown = [n for n in names if n not in ranges]
     if unknown:
         raise KeyError(f"unknown joints {unknown}; valid: {sorted(ranges)}")
@@ -252,7 +252,7 @@ def joint_ranges_deg(names: Sequence[str]) -> dict[str, tuple[float, float]]:
 _DEFAULT: Humanoid | None = None
 
 
-def _default_humanoid() -> Humanoid:
+def default_humanoid() -> Humanoid:
     global _DEFAULT
     if _DEFAULT is None:
         _DEFAULT = Humanoid(load_model())
