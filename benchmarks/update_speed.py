@@ -2,7 +2,7 @@
 
     python benchmarks/update_speed.py [--units 512 256] [--updates 200] [--threads 2]
 
-"safefall" is exactly what ``safefall.train`` does per update: sample a batch from the replay
+"safefall" (and, with ``--compile``, "compiled": ``agent.compile=true``) is exactly what ``safefall.train`` does per update: sample a batch from the replay
 buffer (TorchRL ``ReplayBuffer``), ``SACLoss`` v1 forward, one backward, one Adam step, the Polyak
 update. "bare" is the same SAC v1 update written in plain PyTorch on the same networks (the
 actor, two Q-nets, value and value target as ``nn.Module``s), the same batch size and optimiser,
@@ -26,7 +26,7 @@ from torchrl.data import Bounded
 from safefall.agent import LOG_STD_MAX, LOG_STD_MIN, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import AgentConfig
 from safefall.replay import make_replay_buffer
-from safefall.train import _update
+from safefall.train import make_update
 
 OBS, ACT = 97, 8
 
@@ -38,17 +38,18 @@ def fake_transitions(n: int) -> TensorDict:
                        ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
 
 
-def time_safefall(cfg, data: TensorDict, updates: int) -> float:
+def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False) -> float:
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, target = make_loss_module(actor, qvalue, value, cfg, ACT, 0.0)
     opt = make_optimizer(loss, cfg)
     rb = make_replay_buffer(cfg.buffer_size, cfg.batch_size)
     rb.extend(data)
-    for _ in range(10):
-        _update(loss, opt, target, rb.sample())
+    update = make_update(loss, opt, target, compile=compile)
+    for _ in range(10):  # with compile: the compilation itself (~1 min), not timed
+        update(rb.sample())
     t = time.perf_counter()
     for _ in range(updates):
-        _update(loss, opt, target, rb.sample())
+        update(rb.sample())
     return (time.perf_counter() - t) / updates
 
 
@@ -137,17 +138,23 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=200)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--compile", action="store_true", help="also time agent.compile=true (compiles ~1 min each)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     data = fake_transitions(20000)
     print(f"threads={args.threads} batch={args.batch_size} updates={args.updates}")
-    print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s}")
+    print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s}"
+          + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else ""))
     for units in args.units:
         cfg = OmegaConf.structured(AgentConfig(hidden_units=units, batch_size=args.batch_size))
         ours = time_safefall(cfg, data, args.updates)
         bare = time_bare(cfg, data, args.updates)
-        print(f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f}", flush=True)
+        line = f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f}"
+        if args.compile:
+            compiled = time_safefall(cfg, data, args.updates, compile=True)
+            line += f" {compiled * 1e3:12.2f} {compiled / bare:6.2f}"
+        print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -121,11 +121,13 @@ class AgentConfig:
     rewrite_lambda: float = 0.98  # reward modification discount lambda
     rewrite_horizon: int = 20  # reward modification time horizon T
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
+    compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; ~1.4x faster on CPU)
 
 
 @dataclass
 class TrainConfig:
     steps: int = 5000  # environment steps (transitions, summed over parallel falls)
+    time_limit_min: Optional[float] = None  # also stop (at an episode boundary) after this much wall-clock
     init_random_steps: int = 1000  # uniformly random actions before the policy acts (Table 1)
     steps_per_batch: int = 10  # control steps per collector batch (x num_envs transitions)
     updates_per_step: float = 1.0  # SAC updates per environment step (Table 1: one)
@@ -133,6 +135,9 @@ class TrainConfig:
     checkpoint_every_steps: int = 2000  # checkpoint interval, taken at the next episode boundary
     metrics_window: int = 100  # episodes in the rolling head-hit rate
     evaluate_at_end: bool = True  # run the nine test cases with the policy's mean action
+    validate_every_steps: int = 20000  # score the mean action on validation falls this often (0 = never)
+    validation_falls: int = 64  # training-distribution falls the shipped checkpoint is chosen on
+    validation_seed: int = 20240  # their own seed: the same falls for every training seed
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
@@ -266,6 +271,10 @@ def validate(cfg: Any) -> None:
                 "metrics_window"):
         positive(f"train.{key}", t[key])
     positive("train.init_random_steps", t.init_random_steps, strict=False)
+    if t.time_limit_min is not None:
+        positive("train.time_limit_min", t.time_limit_min)
+    positive("train.validate_every_steps", t.validate_every_steps, strict=False)
+    positive("train.validation_falls", t.validation_falls)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:
         raise ConfigError("controller=policy needs checkpoint=PATH (a run directory, a controller folder "
                           "or a policy.pt / checkpoint file)")

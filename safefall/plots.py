@@ -6,6 +6,7 @@
 * :func:`rubric_figure` - Tables 5.1 / 5.2 as a colour table.
 * :func:`polar_head_impact` - Figures 5.15 / 5.16: head impact over fall direction and strength.
 * :func:`seed_summary` - head hits and head impact velocity across seeds and directions.
+* :func:`learning_curve_figure` - head-hit rates against environment steps and wall-clock.
 
 Every function takes the results dict(s), draws into a new figure and returns it; ``save``
 writes PNGs. The controller is drawn in orange, the baseline in blue, as in the thesis.
@@ -185,6 +186,39 @@ def seed_summary(table: dict):
     return fig
 
 
+def learning_curve_figure(curves: Sequence[tuple[str, list[dict]]], title: str | None = None):
+    """Head-hit rate against environment steps (left) and wall-clock (right) of one or more runs.
+
+    Per run (one colour): the mean action on the validation falls (solid; what selects the
+    shipped checkpoint, marked with a star), on the nine test cases (dashed, hits / 9) and the
+    stochastic policy on its own training falls (dotted, rolling window)."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (label, rows) in enumerate(curves):
+        colour = colours[k % len(colours)]
+        for ax, key, scale in ((axes[0], "env_steps", 1e-3), (axes[1], "wall_clock_s", 1 / 60)):
+            x = np.array([r[key] for r in rows], float) * scale
+            ax.plot(x, [r["validation_head_hit_rate"] for r in rows], "-", color=colour, label=f"{label}: validation falls")
+            ax.plot(x, [r["test_head_hits"] / r["test_cases"] for r in rows], "--", color=colour, alpha=0.8,
+                    label=f"{label}: nine test cases")
+            train = [np.nan if r["train_head_hit_rate"] is None else r["train_head_hit_rate"] for r in rows]
+            ax.plot(x, train, ":", color=colour, alpha=0.8, label=f"{label}: training falls (stochastic)")
+            chosen = [i for i, r in enumerate(rows) if r.get("best")]
+            if chosen:
+                i = chosen[-1]
+                ax.plot([x[i]], [rows[i]["validation_head_hit_rate"]], "*", color=colour, markersize=13)
+    axes[0].set_xlabel("environment steps (thousands)")
+    axes[1].set_xlabel("training wall-clock (minutes)")
+    axes[0].set_ylabel("head-hit rate")
+    for ax in axes:
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, loc="upper right")
+    fig.suptitle(title or "learning curve (star: the validation-selected checkpoint)")
+    fig.tight_layout()
+    return fig
+
+
 def save(fig, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -204,3 +238,30 @@ def evaluation_figures(results: dict, out_dir: str | Path, case: str | None = No
     if all("rubric" in c for c in results["cases"].values()):
         paths.append(save(rubric_figure(results), out_dir / "rubric.png"))
     return paths
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m safefall.plots learning-curve OUT.png CURVE.json [CURVE.json ...] [--title T]``:
+    the learning curves of several runs (their ``curve.json``, labelled by file or folder name)."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m safefall.plots", description=main.__doc__)
+    sub = parser.add_subparsers(dest="figure", required=True)
+    lc = sub.add_parser("learning-curve", help="head-hit rates of runs against steps and wall-clock")
+    lc.add_argument("out", type=Path)
+    lc.add_argument("curves", type=Path, nargs="+", help="curve.json files (or run directories holding one)")
+    lc.add_argument("--title", default=None)
+    args = parser.parse_args(argv)
+    curves = []
+    for path in args.curves:
+        file = path / "curve.json" if path.is_dir() else path
+        if not file.is_file():
+            parser.error(f"no curve.json at {path}")
+        label = file.parent.name if file.name == "curve.json" else file.stem
+        curves.append((label, json.loads(file.read_text())["curve"]))
+    print(save(learning_curve_figure(curves, args.title), args.out))
+
+
+if __name__ == "__main__":
+    main()

@@ -2,9 +2,12 @@
 
 Reads top-down like TorchRL's sota SAC script: environment, agent, loss, buffer, collector,
 then the loop: collect a batch, write it (the writer rewrites finished episodes), one SAC
-update per environment step, log, checkpoint at episode boundaries. At the end the policy's
-mean action is evaluated on the nine test cases at 1 kHz and everything lands in the run
-directory: ``checkpoints/last.pt``, ``policy.pt``, ``config.yaml``, ``results.json``.
+update per environment step, log, and at episode boundaries validate and checkpoint. Every
+``train.validate_every_steps`` the policy's mean action is scored on validation falls
+(:mod:`safefall.validation`); the best one is the policy that ships. At the end it is evaluated on
+the nine test cases at 1 kHz and everything lands in the run directory: ``checkpoints/last.pt``,
+``policy.pt`` (validation-selected), ``last_policy.pt``, ``config.yaml``, ``results.json``,
+``curve.json`` and ``figures/learning_curve.png``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from safefall.checkpoint import write_json_atomic
 from safefall.agent import make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import fall_ranges
 from safefall.evaluate import evaluate, format_table, policy_controller
+from safefall.plots import learning_curve_figure, save as save_figure
+from safefall.validation import Score, Validator
 from safefall.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
                               make_gym_environment)
 from safefall.falls import FallSampler
@@ -66,7 +71,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     # ---- state: fresh or resumed -------------------------------------------------------------
     state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
-             "window": {"head_hit": [], "head_velocity": [], "return": []}}
+             "window": {"head_hit": [], "head_velocity": [], "return": []}, "curve": [], "best": None,
+             "best_actor": None}
     last = run_dir / "checkpoints" / "last.pt"
     if cfg.resume:
         saved = ckpt.load(last)
@@ -79,6 +85,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
     state["wandb_id"] = logger.run_id
     window = {k: deque(v, maxlen=cfg.train.metrics_window) for k, v in state["window"].items()}
+    validator = Validator(cfg) if fall and cfg.train.validate_every_steps > 0 else None
+    update = make_update(loss, optimizer, target_update, compile=bool(cfg.agent.compile))
 
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
@@ -94,6 +102,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     update_debt = 0.0
     last_log = state["frames"]
     last_ckpt = state["frames"]
+    last_val = state["curve"][-1]["env_steps"] if state["curve"] else 0
+    time_limit_s = None if cfg.train.time_limit_min is None else 60.0 * float(cfg.train.time_limit_min)
     t_start = time.perf_counter() - state["elapsed_s"]
     t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
     for data in collector or ():
@@ -105,14 +115,15 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             update_debt += frames * float(cfg.train.updates_per_step)
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
             for _ in range(n_updates):
-                out = _update(loss, optimizer, target_update, buffer.sample().to(device))
+                out = update(buffer.sample().to(device))
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0.0) + v
                 n_logged += 1
             state["updates"] += n_updates
         progress.update(frames, window)
         at_boundary = writer is None or writer.pending_transitions == 0
-        done = state["frames"] >= total
+        out_of_time = time_limit_s is not None and time.perf_counter() - t_start >= time_limit_s
+        done = state["frames"] >= total or (out_of_time and at_boundary)
         if state["frames"] - last_log >= cfg.train.log_every_steps or done:
             now = time.perf_counter()
             metrics = _summary(sums, n_logged, window, state,
@@ -122,6 +133,15 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             progress.write(_one_line(metrics, state))
             sums, n_logged, last_log = {}, 0, state["frames"]
             t_log, frames_log, updates_log = now, state["frames"], state["updates"]
+        if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
+                                                      or done):
+            state["elapsed_s"] = time.perf_counter() - t_start
+            row = _validate(validator, actor, device, state, window)
+            logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
+            progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
+                           f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
+                           f"{' (best so far)' if row['best'] else ''}")
+            last_val = state["frames"]
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
             state["window"] = {k: list(v) for k, v in window.items()}
@@ -133,10 +153,18 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     if collector is not None:
         collector.shutdown()
     state["elapsed_s"] = time.perf_counter() - t_start
+    save_policy(run_dir / "last_policy.pt", actor, input_scale, cfg)
+    if state["best_actor"] is not None:  # ship the validation-selected policy (Score.better_than)
+        actor.load_state_dict(state["best_actor"])
     save_policy(run_dir / "policy.pt", actor, input_scale, cfg)
+    if state["curve"]:
+        write_json_atomic(run_dir / "curve.json", {"curve": state["curve"], "selected": state["best"]})
+        save_figure(learning_curve_figure([(f"{cfg.direction.name} seed {cfg.seed}", state["curve"])]),
+                    run_dir / "figures" / "learning_curve.png")
 
     results: dict[str, Any] = {"train": {"steps": state["frames"], "updates": state["updates"],
-                                         "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"]}}
+                                         "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"],
+                                         "selected": state["best"]}}
     if fall and cfg.train.evaluate_at_end:
         evaluation = evaluate(cfg, policy_controller(actor, device))
         evaluation["train"] = results["train"]
@@ -170,16 +198,47 @@ def evaluate_gym(env, actor, episodes: int, device) -> float:
     return float(np.mean(returns))
 
 
-def _update(loss, optimizer, target_update, batch: TensorDictBase) -> dict[str, float]:
-    """One SAC update: the four losses of Eq. 3.2-3.9 in one backward pass (their parameter sets
-    are disjoint: TorchRL detaches the networks each loss only reads), one Adam step, Polyak."""
-    out = loss(batch)
-    total = out["loss_actor"] + out["loss_qvalue"] + out["loss_value"] + out["loss_alpha"]
-    optimizer.zero_grad(set_to_none=True)
-    total.backward()
-    optimizer.step()
-    target_update.step()
-    return {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha", "alpha", "entropy")}
+LOGGED = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha", "alpha", "entropy")
+
+
+def make_update(loss, optimizer, target_update, compile: bool = False):
+    """One SAC update per call: the four losses of Eq. 3.2-3.9 in one backward pass (their
+    parameter sets are disjoint: TorchRL detaches the networks each loss only reads), one Adam
+    step, the Polyak update. With ``compile`` the loss and its backward go through
+    ``torch.compile`` (as TorchRL's sota SAC does); the optimiser stays eager (fused Adam)."""
+    def forward_backward(batch: TensorDictBase) -> TensorDictBase:
+        out = loss(batch)
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_value"] + out["loss_alpha"]).backward()
+        return out.select(*LOGGED).detach()
+
+    step = torch.compile(forward_backward) if compile else forward_backward
+
+    def update(batch: TensorDictBase) -> dict[str, float]:
+        optimizer.zero_grad(set_to_none=True)
+        out = step(batch)
+        optimizer.step()
+        target_update.step()
+        return {k: float(out[k]) for k in LOGGED}
+
+    return update
+
+
+def _validate(validator: Validator, actor, device, state: dict, window: dict[str, deque]) -> dict[str, Any]:
+    """Score the mean action, append the learning-curve row, keep the actor if it is the best."""
+    score = validator(policy_controller(actor, device))
+    best = state["best"]
+    is_best = score.better_than(None if best is None else Score(best["validation_head_hit_rate"],
+                                                                best["validation_head_velocity_mps"], 0, 0))
+    row = {"env_steps": state["frames"], "updates": state["updates"], "wall_clock_s": round(state["elapsed_s"], 1),
+           "validation_head_hit_rate": score.head_hit_rate, "validation_head_velocity_mps": score.head_velocity_mps,
+           "test_head_hits": score.test_head_hits, "test_cases": score.test_cases,
+           "train_head_hit_rate": float(np.mean(window["head_hit"])) if window["head_hit"] else None,
+           "best": is_best}
+    state["curve"].append(row)
+    if is_best:
+        state["best"] = {k: v for k, v in row.items() if k != "best"}
+        state["best_actor"] = {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}
+    return row
 
 
 def _episode_stats(data: TensorDictBase, fall: bool, window: dict[str, deque], state: dict) -> None:

@@ -18,7 +18,7 @@ from conftest import ROOT
 
 SMALL = ["agent.hidden_units=32", "agent.batch_size=32", "agent.buffer_size=2000", "train.init_random_steps=100",
          "train.steps_per_batch=10", "env.episode_s=0.3", "env.probe_steps=300", "env.probe_envs=4",
-         "wandb.mode=disabled", "train.progress=false", "train.log_every_steps=100"]
+         "wandb.mode=disabled", "train.progress=false", "train.log_every_steps=100", "train.validation_falls=4"]
 
 
 def small(tmp_path, *extra):
@@ -32,7 +32,8 @@ def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
     results = train(cfg, run)
     assert results["train"]["steps"] == 300 and results["train"]["updates"] >= 190
     assert results["controller"] == "policy" and len(results["cases"]) == 9
-    for name in ("checkpoints/last.pt", "policy.pt", "config.yaml", "results.json"):
+    for name in ("checkpoints/last.pt", "policy.pt", "last_policy.pt", "config.yaml", "results.json", "curve.json",
+                 "figures/learning_curve.png"):
         assert (run / name).is_file(), name
     saved = load(run / "checkpoints" / "last.pt")
     assert saved["state"]["frames"] == 300
@@ -45,6 +46,27 @@ def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
     first = train(make_cfg(*small(tmp_path, "train.steps=150")), run)
     again = evaluate(make_cfg(*small(tmp_path), "task=evaluate", "controller=policy", f"checkpoint={run}"))
     assert again["cases"] == first["cases"]
+
+
+def test_the_shipped_policy_is_the_one_best_on_validation_falls(make_cfg, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(make_cfg(*small(tmp_path, "train.steps=600", "train.validate_every_steps=150")), run)
+    curve = json.loads((run / "curve.json").read_text())["curve"]
+    assert [r["env_steps"] for r in curve] == [150, 300, 450, 600]
+    best = min(curve, key=lambda r: (r["validation_head_hit_rate"], r["validation_head_velocity_mps"]))
+    selected = results["train"]["selected"]
+    assert selected["env_steps"] == best["env_steps"]
+    shipped, saved = load(run / "policy.pt")["actor"], load(run / "checkpoints" / "last.pt")["state"]["best_actor"]
+    assert all(torch.equal(shipped[k], saved[k]) for k in shipped)
+
+
+def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(make_cfg(*small(tmp_path, "train.steps=100000", "train.time_limit_min=0.001")), run)
+    assert results["train"]["steps"] == 30  # env.episode_s=0.3 at 100 Hz: the first boundary
+    assert (run / "policy.pt").is_file() and len(results["cases"]) == 9
 
 
 def _run(*args, **kw):

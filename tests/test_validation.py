@@ -1,0 +1,31 @@
+"""Validation falls: drawn from the training distribution with their own seed; what selects the
+shipped checkpoint (section 4.1.2 ranges, issue 5)."""
+
+from safefall.config import FallsConfig
+from safefall.validation import Score, validation_falls
+
+
+def test_validation_falls_are_reproducible_from_their_seed():
+    a = validation_falls("forward", FallsConfig(), 16, seed=7)
+    b = validation_falls("forward", FallsConfig(), 16, seed=7)
+    c = validation_falls("forward", FallsConfig(), 16, seed=8)
+    assert a == b and a != c
+
+
+def test_validation_falls_cover_the_training_ranges_mass_included():
+    r = FallsConfig()
+    falls = validation_falls("backward", r, 200, seed=0)
+    assert all(165.0 <= f.direction_deg <= 195.0 for f in falls)
+    assert all(r.tilt_deg[0] <= f.tilt_deg <= r.tilt_deg[1] for f in falls)
+    assert all(r.velocity_mps[0] <= f.velocity_mps <= r.velocity_mps[1] for f in falls)
+    masses = [f.mass_kg for f in falls]
+    assert min(masses) < 72 and max(masses) > 88  # drawn over 70-90 kg, not fixed at the middle
+    assert all(f.jitter == r.jitter for f in falls)  # the training falls' jitter too
+
+
+def test_fewer_validation_head_hits_win_then_slower_head_impacts():
+    base = Score(0.5, 2.0, 3, 9)
+    assert Score(0.25, 3.0, 9, 9).better_than(base)  # test-case hits play no part
+    assert Score(0.5, 1.5, 9, 9).better_than(base)
+    assert not Score(0.5, 2.0, 0, 9).better_than(base)
+    assert base.better_than(None)
