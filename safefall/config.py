@@ -136,7 +136,8 @@ class TrainConfig:
     metrics_window: int = 100  # episodes in the rolling head-hit rate
     evaluate_at_end: bool = True  # run the nine test cases with the policy's mean action
     validate_every_steps: int = 20000  # score the mean action on validation falls this often (0 = never)
-    validation_falls: int = 64  # training-distribution falls the shipped checkpoint is chosen on
+    validation_falls: int = 256  # training-distribution falls the shipped checkpoint is chosen on
+    validation_hz: Optional[float] = None  # their control rate (None: env.control_hz, the training rate)
     validation_seed: int = 20240  # their own seed: the same falls for every training seed
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
@@ -275,6 +276,8 @@ def validate(cfg: Any) -> None:
         positive("train.time_limit_min", t.time_limit_min)
     positive("train.validate_every_steps", t.validate_every_steps, strict=False)
     positive("train.validation_falls", t.validation_falls)
+    if t.validation_hz is not None:
+        positive("train.validation_hz", t.validation_hz)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:
         raise ConfigError("controller=policy needs checkpoint=PATH (a run directory, a controller folder "
                           "or a policy.pt / checkpoint file)")

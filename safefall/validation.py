@@ -5,10 +5,15 @@ are what we report). So training scores its policy's mean action, every
 ``train.validate_every_steps``, on ``train.validation_falls`` falls drawn from the *training*
 distribution (section 4.1.2, mass included) with their own seed (``train.validation_seed``), and
 keeps the policy with the lowest head-hit rate there (ties: the lower mean head impact velocity).
-The nine test cases are run at the same moments, but only to draw the learning curve.
+The nine test cases are run at the same moments, at the test rate (1 kHz, section 4.2), but only
+to draw the learning curve.
 
-Both run together in one batched env at the test rate (1 kHz, section 4.2), the rate the shipped
-controller is evaluated at.
+The validation falls run at ``train.validation_hz`` (default: the 100 Hz training rate), because
+the number of falls matters more than the rate: measured on one forward policy, a fall's head hit
+agrees between 100 Hz and 1 kHz in 85-88 % of 128 falls and the two head-hit rates differ by
+0.02-0.04, while one fall costs a tenth at 100 Hz. A head hit is a noisy outcome of a fall (a
+checkpoint at 0.28 on 64 falls scored 0.45 on 128 others), so 256 falls keep the standard error of
+the rate near 0.03.
 """
 
 from __future__ import annotations
@@ -57,13 +62,18 @@ class Validator:
         self.falls = validation_falls(cfg.direction.name, cfg.env.falls, int(cfg.train.validation_falls),
                                       int(cfg.train.validation_seed))
         self.cases = test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
-        self.control_hz = float(cfg.task.control_hz)
-        self.substeps = int(cfg.task.substeps)
+        hz = cfg.train.validation_hz
+        self.validation_rate = (float(hz or cfg.env.control_hz), int(cfg.env.substeps) if not hz else
+                                max(1, int(round(cfg.env.control_hz * cfg.env.substeps / hz))))
+        self.test_rate = (float(cfg.task.control_hz), int(cfg.task.substeps))
         self.seed = int(cfg.train.validation_seed)
 
     def __call__(self, controller: Controller) -> Score:
-        results, _ = run_falls(self.env_cfg, controller, self.falls + self.cases, control_hz=self.control_hz,
-                               substeps=self.substeps, seed=self.seed)
+        results, _ = run_falls(self.env_cfg, controller, self.falls, control_hz=self.validation_rate[0],
+                               substeps=self.validation_rate[1], seed=self.seed)
+        tests, _ = run_falls(self.env_cfg, controller, self.cases, control_hz=self.test_rate[0],
+                             substeps=self.test_rate[1], seed=self.seed)
+        results.update(tests)
         val = [results[f.name] for f in self.falls]
         # head impact velocity of a fall that does not hit the head counts as 0 m/s
         velocity = [c["bodies"]["head"]["impact_velocity_mps"] if c["head_hit"] else 0.0 for c in val]

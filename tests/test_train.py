@@ -160,6 +160,14 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
+def test_fast_preset_changes_only_throughput_levers(make_cfg):
+    fast, thesis = make_cfg("preset=fast"), make_cfg()
+    assert fast.train.time_limit_min == 50 and fast.env.num_envs * fast.train.updates_per_step == 1
+    for key in ("lr", "alpha_lr", "gamma", "tau", "buffer_size", "rewrite_lambda", "rewrite_horizon"):
+        assert fast.agent[key] == thesis.agent[key], key
+    assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
+
+
 def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()

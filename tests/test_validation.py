@@ -29,3 +29,11 @@ def test_fewer_validation_head_hits_win_then_slower_head_impacts():
     assert Score(0.5, 1.5, 9, 9).better_than(base)
     assert not Score(0.5, 2.0, 0, 9).better_than(base)
     assert base.better_than(None)
+
+
+def test_validation_falls_run_at_the_training_rate_and_test_cases_at_1_khz(make_cfg):
+    from safefall.validation import Validator
+    v = Validator(make_cfg("train.validation_falls=3"))
+    assert v.validation_rate == (100.0, 2) and v.test_rate == (1000.0, 1)
+    assert len(v.falls) == 3 and [c.name for c in v.cases][0] == "T0"
+    assert Validator(make_cfg("train.validation_hz=1000")).validation_rate == (1000.0, 1)
