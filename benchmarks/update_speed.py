@@ -2,12 +2,13 @@
 
     python benchmarks/update_speed.py [--units 512 256] [--updates 200] [--threads 2]
 
-"safefall" (and, with ``--compile``, "compiled": ``agent.compile=true``) is exactly what ``safefall.train`` does per update: sample a batch from the replay
-buffer (TorchRL ``ReplayBuffer``), ``SACLoss`` v1 forward, one backward, one Adam step, the Polyak
-update. "bare" is the same SAC v1 update written in plain PyTorch on the same networks (the
-actor, two Q-nets, value and value target as ``nn.Module``s), the same batch size and optimiser,
-sampling by indexing preallocated tensors, the same fused Adam. The ratio is safefall's time over bare's: the
-framework's overhead.
+"safefall" (``agent.loss=torchrl``), "fused" (``agent.loss=fused``) and, with ``--compile``,
+"compiled" (``agent.compile=true``) are exactly what ``safefall.train`` does per update: sample a
+batch from the replay buffer (TorchRL ``ReplayBuffer``), the loss forward (``SACLoss`` v1, or
+``safefall/fused_sac.py``), one backward, one Adam step, the Polyak update. "bare" is the same SAC
+v1 update written in plain PyTorch on the same networks (the actor, two Q-nets, value and value
+target as ``nn.Module``s), the same batch size and optimiser, sampling by indexing preallocated
+tensors, the same fused Adam. Each ratio is a time over bare's: the framework's overhead.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def fake_transitions(n: int) -> TensorDict:
                        ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
 
 
-def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False) -> float:
+def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False, loss_kind: str = "torchrl") -> float:
+    cfg = OmegaConf.merge(cfg, {"loss": loss_kind})
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, target = make_loss_module(actor, qvalue, value, cfg, ACT, 0.0)
     opt = make_optimizer(loss, cfg)
@@ -144,13 +146,14 @@ def main() -> None:
     torch.manual_seed(0)
     data = fake_transitions(20000)
     print(f"threads={args.threads} batch={args.batch_size} updates={args.updates}")
-    print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s}"
+    print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s} {'fused ms':>9s} {'ratio':>6s}"
           + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else ""))
     for units in args.units:
         cfg = OmegaConf.structured(AgentConfig(hidden_units=units, batch_size=args.batch_size))
         ours = time_safefall(cfg, data, args.updates)
         bare = time_bare(cfg, data, args.updates)
-        line = f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f}"
+        fused = time_safefall(cfg, data, args.updates, loss_kind="fused")
+        line = f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f} {fused * 1e3:9.2f} {fused / bare:6.2f}"
         if args.compile:
             compiled = time_safefall(cfg, data, args.updates, compile=True)
             line += f" {compiled * 1e3:12.2f} {compiled / bare:6.2f}"

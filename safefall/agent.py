@@ -19,6 +19,7 @@ differ, the mapping is written down here:
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -83,6 +84,7 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
         def __init__(self):
             super().__init__()
             self.mlp = _mlp(obs_dim + act_dim, 1, cfg, q_scale, device)
+            self.input_scale = q_scale.to(device)  # a plain attribute: Eq. 4.2 for a second critic (fused loss)
 
         def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
             return self.mlp(torch.cat([obs, action], -1))
@@ -99,7 +101,24 @@ def target_entropy(per_actuator: float, n_actuators: int) -> float:
 
 def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
                      min_entropy_per_actuator: float) -> tuple[SACLoss, SoftUpdate]:
-    """SAC v1 loss (Eq. 3.2-3.9) and the Polyak update of the value target (tau, Table 1)."""
+    """SAC v1 loss (Eq. 3.2-3.9) and the Polyak update of the value target (tau, Table 1):
+    TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one (``agent.loss=fused``,
+    :mod:`safefall.fused_sac`) on the same networks."""
+    if cfg.get("loss", "torchrl") == "fused":
+        from safefall.fused_sac import FusedSACLoss, FusedSoftUpdate
+
+        q2 = copy.deepcopy(qvalue.module)
+        for m in q2.modules():
+            if isinstance(m, nn.Linear):
+                m.reset_parameters()
+        if cfg.input_scaled_init:  # the second critic gets the same Eq. 4.2 first layer, drawn afresh
+            input_scaled_init_(next(m for m in q2.modules() if isinstance(m, nn.Linear)), qvalue.module.input_scale)
+        spec = actor.spec["action"]
+        loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, value.module,
+                            alpha_init=float(cfg.alpha_init) / n_actuators,
+                            target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
+                            gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high)
+        return loss, FusedSoftUpdate(loss, tau=float(cfg.tau))
     loss = SACLoss(
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",
         alpha_init=float(cfg.alpha_init) / n_actuators,

@@ -121,6 +121,7 @@ class AgentConfig:
     rewrite_lambda: float = 0.98  # reward modification discount lambda
     rewrite_horizon: int = 20  # reward modification time horizon T
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
+    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/fused_sac.py: same SAC v1, ~1.5x faster)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; ~1.4x faster on CPU)
 
 
@@ -255,6 +256,7 @@ def validate(cfg: Any) -> None:
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
+    choice("agent.loss", cfg.agent.loss, ("torchrl", "fused"))
     a, t = cfg.agent, cfg.train
     for key in ("hidden_layers", "hidden_units", "lr", "alpha_lr", "alpha_init", "buffer_size", "batch_size"):
         positive(f"agent.{key}", a[key])

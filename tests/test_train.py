@@ -61,6 +61,15 @@ def test_the_shipped_policy_is_the_one_best_on_validation_falls(make_cfg, tmp_pa
     assert all(torch.equal(shipped[k], saved[k]) for k in shipped)
 
 
+def test_the_fused_loss_trains_checkpoints_and_resumes(make_cfg, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=150")), run)
+    results = train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "resume=true")), run)
+    assert results["train"]["steps"] == 300 and len(results["cases"]) == 9
+    assert "q2.mlp.0.weight" in load(run / "checkpoints" / "last.pt")["loss"]
+
+
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()

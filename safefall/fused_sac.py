@@ -1,0 +1,97 @@
+"""SAC v1 (Eq. 3.2-3.9) as one fused TorchRL ``LossModule``: ``agent.loss=fused``.
+
+TorchRL's ``SACLoss`` (``agent.loss=torchrl``, the default and the reference) spends about a third
+of an update on functional-parameter and TensorDict plumbing: it evaluates the actor twice, runs
+the Q-nets through vmap over stacked parameters and rebuilds TensorDicts around every module call
+(``benchmarks/update_speed.py``: 18.8 against 12.1 ms for the same update in bare PyTorch,
+2 x 256, batch 256, one thread). This loss computes the same four objectives on plain tensors, on
+the very networks ``make_sac_agent`` builds (the actor's parameters are shared with the policy the
+collector and the evaluation run), and returns the same keys, so the training loop, checkpoints
+and optimiser treat both alike.
+
+Where it differs from TorchRL's v1 loss (both are readings of the thesis):
+
+* both Q-nets train on the whole batch (Eq. 3.3 per Q-net; TorchRL gives each its own half);
+* one policy sample per state serves the value target (Eq. 3.5) and the actor loss (Eq. 3.8),
+  where TorchRL draws a second one;
+* the actor loss reads the Q-nets through detached parameters (``torch.func.functional_call``),
+  so its gradient reaches only the actor, as TorchRL's does.
+
+The entropy mapping is ``agent.py``'s: log-probabilities summed over the M actuators,
+``target_entropy = M x H_min``, alpha on TorchRL's scale (the thesis's / M).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+from torch.func import functional_call
+from torch.nn import functional as F
+from torchrl.objectives import LossModule
+
+
+class FusedSACLoss(LossModule):
+    """Actor, two Q-nets, V and its Polyak target; ``forward`` returns the four losses."""
+
+    def __init__(self, actor_net: nn.Module, q1: nn.Module, q2: nn.Module, value_net: nn.Module, *, alpha_init: float,
+                 target_entropy: float, gamma: float, action_low: torch.Tensor, action_high: torch.Tensor):
+        super().__init__()
+        self.actor_net = actor_net  # obs -> (loc, scale), shared with the policy module
+        self.q1, self.q2 = q1, q2  # twin critics (obs, action) -> Q, independently initialised
+        self.value = value_net
+        self.value_target = copy.deepcopy(value_net).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(alpha_init)))
+        self.target_entropy = float(target_entropy)
+        self.gamma = float(gamma)
+        self.register_buffer("_mid", (action_high + action_low) / 2)
+        self.register_buffer("_half", (action_high - action_low) / 2)
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised tanh-Gaussian action and its log-probability, summed over actuators."""
+        loc, scale = self.actor_net(obs)
+        u = loc + scale * torch.randn_like(loc)
+        log_prob = (-0.5 * ((u - loc) / scale) ** 2 - scale.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1) - self._half.log().sum()
+        return self._mid + self._half * torch.tanh(u), log_prob
+
+    def _min_q_frozen(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """min(Q1, Q2) differentiable in the action only."""
+        q = [functional_call(net, {k: p.detach() for k, p in net.named_parameters()}, (obs, action))
+             for net in (self.q1, self.q2)]
+        return torch.min(q[0], q[1]).squeeze(-1)
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        obs, action = batch["observation"], batch["action"]
+        reward = batch["next", "reward"].squeeze(-1)
+        not_terminated = (~batch["next", "terminated"]).squeeze(-1).to(obs.dtype)
+        alpha = self.log_alpha.exp()
+        with torch.no_grad():  # Eq. 3.4: bootstrap on the Polyak-averaged state value
+            q_target = reward + self.gamma * not_terminated * self.value_target(batch["next", "observation"]).squeeze(-1)
+        # mean squared errors as TorchRL reports them (Adam makes the constant factor irrelevant)
+        loss_q = 0.5 * (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
+                        + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean())
+        new_action, log_prob = self.sample(obs)
+        min_q = self._min_q_frozen(obs, new_action)
+        v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
+        loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
+        loss_actor = (alpha.detach() * log_prob - min_q).mean()  # Eq. 3.8
+        loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()  # Eq. 3.9
+        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_value": loss_v,
+                           "loss_alpha": loss_alpha, "alpha": alpha.detach(),
+                           "entropy": -log_prob.detach().mean()}, [])
+
+
+class FusedSoftUpdate:
+    """Polyak update of the state-value target, V_tar <- (1 - tau) V_tar + tau V (Table 1's tau)."""
+
+    def __init__(self, loss: FusedSACLoss, tau: float):
+        self.pairs = list(zip(loss.value.parameters(), loss.value_target.parameters()))
+        self.tau = float(tau)
+
+    @torch.no_grad()
+    def step(self) -> None:
+        torch._foreach_lerp_([t for _, t in self.pairs], [p for p, _ in self.pairs], self.tau)
