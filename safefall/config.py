@@ -122,7 +122,7 @@ class AgentConfig:
     rewrite_horizon: int = 20  # reward modification time horizon T
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/fused_sac.py: same SAC v1, ~1.5x faster)
-    compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; ~1.4x faster on CPU)
+    compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
 
 
 @dataclass
