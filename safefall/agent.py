@@ -19,7 +19,6 @@ differ, the mapping is written down here:
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -84,7 +83,6 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
         def __init__(self):
             super().__init__()
             self.mlp = _mlp(obs_dim + act_dim, 1, cfg, q_scale, device)
-            self.input_scale = q_scale.to(device)  # a plain attribute: Eq. 4.2 for a second critic (fused loss)
 
         def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
             return self.mlp(torch.cat([obs, action], -1))
@@ -107,12 +105,7 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
     if cfg.get("loss", "torchrl") == "fused":
         from safefall.fused_sac import FusedSACLoss, FusedSoftUpdate
 
-        q2 = copy.deepcopy(qvalue.module)
-        for m in q2.modules():
-            if isinstance(m, nn.Linear):
-                m.reset_parameters()
-        if cfg.input_scaled_init:  # the second critic gets the same Eq. 4.2 first layer, drawn afresh
-            input_scaled_init_(next(m for m in q2.modules() if isinstance(m, nn.Linear)), qvalue.module.input_scale)
+        q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]
         loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, value.module,
                             alpha_init=float(cfg.alpha_init) / n_actuators,
