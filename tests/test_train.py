@@ -74,7 +74,9 @@ def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_p
     run = tmp_path / "run"
     run.mkdir()
     results = train(make_cfg(*small(tmp_path, "train.steps=100000", "train.time_limit_min=0.001")), run)
-    assert results["train"]["steps"] == 30  # env.episode_s=0.3 at 100 Hz: the first boundary
+    steps = results["train"]["steps"]
+    # env.episode_s=0.3 at 100 Hz: episodes end every 30 steps; which boundary comes first depends on the machine
+    assert steps % 30 == 0 and 30 <= steps < 100000
     assert (run / "policy.pt").is_file() and len(results["cases"]) == 9
 
 
