@@ -150,18 +150,31 @@ def noise_robustness(cfg: Any, controller: Controller) -> dict[str, Any]:
             "draws": draws, "cases": out, "noise_free_summary": summary(clean)}
 
 
+def torso_waist_above_baseline(results: dict[str, Any]) -> int | None:
+    """Cases whose torso/waist impact force exceeds the baseline's on the same fall (issue 5's bar:
+    "torso/waist impact below the locked baseline in every case"); None without a baseline."""
+    base = results.get("baseline", {}).get("cases")
+    if not base:
+        return None
+    force = lambda case: case["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
+    return sum(force(c) > force(base[name]) for name, c in results["cases"].items() if name in base)
+
+
 def seed_table(root: str | Path) -> dict[str, Any]:
     """Every ``results.json`` under a multirun directory, grouped by (controller, direction):
-    median, min and max over seeds of head hits and max head impact velocity."""
+    median, min and max over seeds of head hits, max head impact velocity and the number of cases
+    with more torso/waist impact force than the baseline."""
     groups: dict[str, dict[str, list]] = {}
     for path in sorted(Path(root).rglob("results.json")):
         r = json.loads(path.read_text())
         if "cases" not in r or "summary" not in r:
             continue
         key = f"{r['controller']} {r['direction']}"
-        g = groups.setdefault(key, {"head_hits": [], "max_head_impact_velocity_mps": [], "runs": []})
+        g = groups.setdefault(key, {"head_hits": [], "max_head_impact_velocity_mps": [],
+                                    "torso_waist_above_baseline": [], "runs": []})
         g["head_hits"].append(r["summary"]["head_hits"])
         g["max_head_impact_velocity_mps"].append(r["summary"]["max_head_impact_velocity_mps"])
+        g["torso_waist_above_baseline"].append(torso_waist_above_baseline(r))
         g["runs"].append(str(path.parent))
     if not groups:
         raise FileNotFoundError(f"no results.json with test cases under {root}")
@@ -174,6 +187,7 @@ def seed_table(root: str | Path) -> dict[str, Any]:
 
     return {"root": str(root), "groups": {k: {"seeds": len(g["runs"]), "head_hits": stats(g["head_hits"]),
                                               "max_head_impact_velocity_mps": stats(g["max_head_impact_velocity_mps"]),
+                                              "torso_waist_above_baseline": stats(g["torso_waist_above_baseline"]),
                                               "runs": g["runs"]} for k, g in groups.items()}}
 
 
@@ -181,8 +195,9 @@ def format_seed_table(table: dict[str, Any]) -> str:
     def f(s, fmt):
         return "-" if s["median"] is None else f"{fmt.format(s['median'])} [{fmt.format(s['min'])}, {fmt.format(s['max'])}]"
     lines = [f"{'controller direction':24s} {'seeds':>5s}  {'head hits median [min, max]':>28s}  "
-             f"{'max head v m/s median [min, max]':>34s}"]
+             f"{'max head v m/s median [min, max]':>34s}  {'torso/waist > baseline':>22s}"]
     for k, g in table["groups"].items():
         lines.append(f"{k:24s} {g['seeds']:5d}  {f(g['head_hits'], '{:.0f}'):>28s}  "
-                     f"{f(g['max_head_impact_velocity_mps'], '{:.2f}'):>34s}")
+                     f"{f(g['max_head_impact_velocity_mps'], '{:.2f}'):>34s}  "
+                     f"{f(g.get('torso_waist_above_baseline', {'median': None}), '{:.0f}'):>22s}")
     return "\n".join(lines)

@@ -146,6 +146,17 @@ def test_seed_summary_takes_median_min_max(tmp_path):
         seed_table(tmp_path / "seed=0" / "nothing")
 
 
+def test_seed_summary_counts_cases_with_more_torso_waist_impact_than_the_baseline(tmp_path):
+    def case(force):
+        return {"categories": {"torso_waist": {"max_force_N": force}}}
+    results = {"controller": "policy", "direction": "backward", "summary": {"head_hits": 0, "max_head_impact_velocity_mps": None},
+               "cases": {"T0": case(10.0), "T_L": case(0.0), "T_R": case(5.0)},
+               "baseline": {"cases": {"T0": case(20.0), "T_L": case(0.0), "T_R": case(1.0)}}}
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    g = seed_table(tmp_path)["groups"]["policy backward"]
+    assert g["torso_waist_above_baseline"] == {"median": 1.0, "min": 1.0, "max": 1.0}  # T_R only; equal is not above
+
+
 def test_render_writes_a_video_and_a_filmstrip(make_cfg, tmp_path):
     from safefall.evaluate import evaluation_falls, make_controller
     from safefall.render import render_comparison
