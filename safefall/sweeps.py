@@ -201,3 +201,51 @@ def format_seed_table(table: dict[str, Any]) -> str:
                      f"{f(g['max_head_impact_velocity_mps'], '{:.2f}'):>34s}  "
                      f"{f(g.get('torso_waist_above_baseline', {'median': None}), '{:.0f}'):>22s}")
     return "\n".join(lines)
+
+
+def off_axis_head_hits(sweep: dict[str, Any], axis_deg: float, bin_deg: float = 15.0) -> dict[str, dict[int, float]]:
+    """Head-hit rate of a generalisation sweep by angle off the trained fall axis, per arm pose.
+
+    The thesis reads its polar plots this way (5.3: forward "similar ... up to about 60 deg from
+    the forward direction", backward "up to about 45 deg"); bins are ``[k * bin_deg, (k + 1) * bin_deg)``
+    of the absolute offset, 0-180 deg, both sides of the axis pooled."""
+    rates: dict[str, dict[int, list[bool]]] = {}
+    for f in sweep["falls"]:
+        off = abs((f["direction_deg"] - axis_deg + 180.0) % 360.0 - 180.0)
+        b = int(min(off, 180.0 - 1e-9) // bin_deg * bin_deg)
+        rates.setdefault(f["arms"], {}).setdefault(b, []).append(bool(f["head_hit"]))
+    return {arms: {b: sum(v) / len(v) for b, v in sorted(bins.items())} for arms, bins in rates.items()}
+
+
+def format_off_axis(table: dict[str, dict[int, float]]) -> str:
+    bins = sorted({b for row in table.values() for b in row})
+    lines = ["head-hit rate by angle off the fall axis (deg, bin start)",
+             f"{'arms':6s}" + "".join(f"{b:>6d}" for b in bins)]
+    for arms, row in table.items():
+        lines.append(f"{arms:6s}" + "".join(f"{row[b]:6.2f}" if b in row else f"{'-':>6s}" for b in bins))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m safefall.sweeps off-axis SWEEP.json DIRECTION [--bin-deg 15]``: a stored
+    generalisation sweep's head-hit rate by angle off the direction's fall axis, per arm pose."""
+    import argparse
+
+    from safefall.falls import DIRECTIONS, direction_axis
+
+    parser = argparse.ArgumentParser(prog="python -m safefall.sweeps", description=main.__doc__)
+    sub = parser.add_subparsers(dest="table", required=True)
+    oa = sub.add_parser("off-axis", help="head-hit rate by angle off the fall axis")
+    oa.add_argument("sweep", type=Path, help="a generalise_<controller>.json")
+    oa.add_argument("direction", choices=sorted(DIRECTIONS))
+    oa.add_argument("--bin-deg", type=float, default=15.0)
+    args = parser.parse_args(argv)
+    if not args.sweep.is_file():
+        parser.error(f"no sweep at {args.sweep}")
+    sweep = json.loads(args.sweep.read_text())
+    print(f"{sweep['controller']}, {args.direction} axis ({direction_axis(args.direction):g} deg)")
+    print(format_off_axis(off_axis_head_hits(sweep, direction_axis(args.direction), args.bin_deg)))
+
+
+if __name__ == "__main__":
+    main()

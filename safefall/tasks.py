@@ -66,7 +66,8 @@ def task_evaluate(cfg: DictConfig, out: Path) -> dict[str, Any]:
 
 def task_generalise(cfg: DictConfig, out: Path) -> None:
     from safefall.plots import polar_head_impact, save
-    from safefall.sweeps import generalise, write_sweep
+    from safefall.falls import direction_axis
+    from safefall.sweeps import format_off_axis, generalise, off_axis_head_hits, write_sweep
 
     controllers = [make_controller(cfg)]
     if cfg.generalise.baseline and (b := _baseline(cfg)) is not None:
@@ -80,6 +81,7 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
         s = sweep["summary"]
         print(f"{controller.name}: {s['falls']} falls at {sweep['control_hz']:g} Hz in {sweep['wall_clock_s']:.1f} s; "
               f"head hits {s['head_hits']} ({s['head_hit_rate']:.0%})")
+        print(format_off_axis(off_axis_head_hits(sweep, direction_axis(cfg.direction.name))))
     print(f"sweep written to {out}")
 
 

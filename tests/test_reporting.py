@@ -187,3 +187,21 @@ def test_notebook_executes_headless(locked_t0, tmp_path):
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "head hits 1 of 1" in text
     assert sum("image/png" in o.get("data", {}) for c in nb.cells for o in c.get("outputs", [])) == 2
+
+
+def test_off_axis_table_pools_both_sides_of_the_fall_axis_per_arm_pose():
+    from safefall.sweeps import off_axis_head_hits
+    falls = [{"arms": "mid", "direction_deg": d, "head_hit": hit}
+             for d, hit in ((180.0, False), (170.0, False), (195.0, True), (0.0, True), (350.0, True))]
+    table = off_axis_head_hits({"falls": falls}, axis_deg=180.0, bin_deg=15.0)
+    assert table == {"mid": {0: 0.0, 15: 1.0, 165: 1.0}}  # 170 and 180 on axis, 195 at 15 off, 0 and 350 behind
+
+
+def test_off_axis_cli_reads_a_stored_sweep(tmp_path, capsys):
+    from safefall.sweeps import main
+    falls = [{"arms": "side", "direction_deg": 0.0, "head_hit": True}]
+    (tmp_path / "s.json").write_text(json.dumps({"controller": "locked", "falls": falls}))
+    main(["off-axis", str(tmp_path / "s.json"), "forward"])
+    assert "side" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["off-axis", str(tmp_path / "s.json"), "sideways"])
