@@ -171,10 +171,12 @@ def seed_table(root: str | Path) -> dict[str, Any]:
             continue
         key = f"{r['controller']} {r['direction']}"
         g = groups.setdefault(key, {"head_hits": [], "max_head_impact_velocity_mps": [],
-                                    "torso_waist_above_baseline": [], "runs": []})
+                                    "torso_waist_above_baseline": [], "validation_head_hit_rate": [], "runs": []})
         g["head_hits"].append(r["summary"]["head_hits"])
         g["max_head_impact_velocity_mps"].append(r["summary"]["max_head_impact_velocity_mps"])
         g["torso_waist_above_baseline"].append(torso_waist_above_baseline(r))
+        # the training run's validation score of the checkpoint it kept (train.selected), if trained here
+        g["validation_head_hit_rate"].append(((r.get("train") or {}).get("selected") or {}).get("validation_head_hit_rate"))
         g["runs"].append(str(path.parent))
     if not groups:
         raise FileNotFoundError(f"no results.json with test cases under {root}")
@@ -188,6 +190,7 @@ def seed_table(root: str | Path) -> dict[str, Any]:
     return {"root": str(root), "groups": {k: {"seeds": len(g["runs"]), "head_hits": stats(g["head_hits"]),
                                               "max_head_impact_velocity_mps": stats(g["max_head_impact_velocity_mps"]),
                                               "torso_waist_above_baseline": stats(g["torso_waist_above_baseline"]),
+                                              "validation_head_hit_rate": stats(g["validation_head_hit_rate"]),
                                               "runs": g["runs"]} for k, g in groups.items()}}
 
 
@@ -195,11 +198,12 @@ def format_seed_table(table: dict[str, Any]) -> str:
     def f(s, fmt):
         return "-" if s["median"] is None else f"{fmt.format(s['median'])} [{fmt.format(s['min'])}, {fmt.format(s['max'])}]"
     lines = [f"{'controller direction':24s} {'seeds':>5s}  {'head hits median [min, max]':>28s}  "
-             f"{'max head v m/s median [min, max]':>34s}  {'torso/waist > baseline':>22s}"]
+             f"{'max head v m/s median [min, max]':>34s}  {'torso/waist > baseline':>22s}  {'validation rate':>22s}"]
     for k, g in table["groups"].items():
         lines.append(f"{k:24s} {g['seeds']:5d}  {f(g['head_hits'], '{:.0f}'):>28s}  "
                      f"{f(g['max_head_impact_velocity_mps'], '{:.2f}'):>34s}  "
-                     f"{f(g.get('torso_waist_above_baseline', {'median': None}), '{:.0f}'):>22s}")
+                     f"{f(g.get('torso_waist_above_baseline', {'median': None}), '{:.0f}'):>22s}  "
+                     f"{f(g.get('validation_head_hit_rate', {'median': None}), '{:.2f}'):>22s}")
     return "\n".join(lines)
 
 

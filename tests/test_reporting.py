@@ -135,11 +135,13 @@ def test_seed_summary_takes_median_min_max(tmp_path):
         d = tmp_path / f"seed={seed}"
         d.mkdir()
         (d / "results.json").write_text(json.dumps({"controller": "policy", "direction": "forward", "cases": {},
-                                                    "summary": {"head_hits": hits, "max_head_impact_velocity_mps": v}}))
+                                                    "summary": {"head_hits": hits, "max_head_impact_velocity_mps": v},
+                                                    "train": {"selected": {"validation_head_hit_rate": 0.1 * seed}}}))
     table = seed_table(tmp_path)
     g = table["groups"]["policy forward"]
     assert g["seeds"] == 3 and g["head_hits"] == {"median": 3.0, "min": 2.0, "max": 4.0}
     assert g["max_head_impact_velocity_mps"] == {"median": 3.5, "min": 3.0, "max": 4.0}
+    assert g["validation_head_hit_rate"] == {"median": 0.1, "min": 0.0, "max": 0.2}
     assert "policy forward" in format_seed_table(table)
     assert save(seed_summary(table), tmp_path / "s.png").exists()
     with pytest.raises(FileNotFoundError, match="no results.json"):
