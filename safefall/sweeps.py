@@ -162,8 +162,8 @@ def torso_waist_above_baseline(results: dict[str, Any]) -> int | None:
 
 def seed_table(root: str | Path) -> dict[str, Any]:
     """Every ``results.json`` under a multirun directory, grouped by (controller, direction):
-    median, min and max over seeds of head hits, max head impact velocity and the number of cases
-    with more torso/waist impact force than the baseline."""
+    median, min and max over seeds of head hits, max head impact velocity, the number of cases
+    with more torso/waist impact force than the baseline and the selected checkpoint's validation score."""
     groups: dict[str, dict[str, list]] = {}
     for path in sorted(Path(root).rglob("results.json")):
         r = json.loads(path.read_text())
