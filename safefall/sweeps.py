@@ -202,8 +202,8 @@ def format_seed_table(table: dict[str, Any]) -> str:
     for k, g in table["groups"].items():
         lines.append(f"{k:24s} {g['seeds']:5d}  {f(g['head_hits'], '{:.0f}'):>28s}  "
                      f"{f(g['max_head_impact_velocity_mps'], '{:.2f}'):>34s}  "
-                     f"{f(g.get('torso_waist_above_baseline', {'median': None}), '{:.0f}'):>22s}  "
-                     f"{f(g.get('validation_head_hit_rate', {'median': None}), '{:.2f}'):>22s}")
+                     f"{f(g['torso_waist_above_baseline'], '{:.0f}'):>22s}  "
+                     f"{f(g['validation_head_hit_rate'], '{:.2f}'):>22s}")
     return "\n".join(lines)
 
 
