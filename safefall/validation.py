@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from safefall.config import fall_ranges
-from safefall.evaluate import Controller, run_falls
-from safefall.falls import FallSampler, FallSpec, test_cases
+from safefall.evaluate import Controller, load_policy, make_controller, run_falls
+from safefall.falls import FallSampler, FallSpec, arm_pose, test_cases
 
 
 def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
@@ -81,3 +81,85 @@ class Validator:
                      head_velocity_mps=float(np.mean(velocity)),
                      test_head_hits=int(sum(results[c.name]["head_hit"] for c in self.cases)),
                      test_cases=len(self.cases))
+
+
+def arms_back(fall: FallSpec) -> float:
+    """How far behind the body a fall's arms point: 0 with both shoulders (shoulder2) at the
+    forward end of their range, 1 at the backward end (T_AB's -85 / +85 deg, reference-facts).
+
+    Training falls draw the arms uniformly (4.1.2), and the co-contracted arms are the only thing
+    that can catch the torso of a forward fall, so this one number sorts validation falls by how
+    much help the legs get."""
+    from safefall.model import joint_ranges_deg
+    ranges = joint_ranges_deg(("shoulder2_right", "shoulder2_left"))
+    arms = {**arm_pose("mid"), **fall.arms}
+    (r_lo, r_hi), (l_lo, l_hi) = ranges["shoulder2_right"], ranges["shoulder2_left"]
+    right = (r_hi - arms["shoulder2_right"]) / (r_hi - r_lo)  # right arm: back at the low end
+    left = (arms["shoulder2_left"] - l_lo) / (l_hi - l_lo)  # left arm: back at the high end
+    return float((right + left) / 2)
+
+
+def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
+                      edges: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)) -> list[dict[str, Any]]:
+    """Head-hit rate of each controller in ``hits`` (controller -> one bool per fall) by the
+    falls' ``arms_back`` score, binned by ``edges`` (the last bin includes 1)."""
+    score = np.array([arms_back(f) for f in falls])
+    rows = []
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        inside = (score >= lo) & ((score <= hi) if i == len(edges) - 2 else (score < hi))
+        row: dict[str, Any] = {"arms_back": [lo, hi], "falls": int(inside.sum())}
+        for name, h in hits.items():
+            h = np.asarray(h, dtype=float)
+            row[name] = float(h[inside].mean()) if inside.any() else None
+        rows.append(row)
+    return rows
+
+
+def format_by_arms(rows: list[dict[str, Any]]) -> str:
+    names = [k for k in rows[0] if k not in ("arms_back", "falls")]
+    lines = ["arms back    falls  " + "  ".join(f"{n:>8s}" for n in names)]
+    for r in rows:
+        rates = "  ".join("       -" if r[n] is None else f"{r[n]:8.2f}" for n in names)
+        lines.append(f"{r['arms_back'][0]:.2f}-{r['arms_back'][1]:.2f}  {r['falls']:6d}  {rates}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Head-hit rate of a trained policy and the locked baseline on a run's validation falls, by
+    how far back the arms point (``arms_back``): where the remaining head hits come from."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    parser = argparse.ArgumentParser(prog="python -m safefall.validation", description=main.__doc__)
+    parser.add_argument("checkpoint", help="a run directory or controller folder (policy.pt + config.yaml)")
+    parser.add_argument("--falls", type=int, default=None, help="validation falls (default: the run's)")
+    parser.add_argument("--json", default=None, help="also write the table here")
+    args = parser.parse_args(argv)
+    folder = Path(args.checkpoint)
+    if not (folder / "config.yaml").is_file():
+        raise SystemExit(f"{folder}: no config.yaml; give a run directory or a shipped controller folder")
+    cfg = OmegaConf.load(folder / "config.yaml")
+    count = int(args.falls or cfg.train.validation_falls)
+    falls = validation_falls(cfg.direction.name, cfg.env.falls, count, int(cfg.train.validation_seed))
+    hz = float(cfg.train.validation_hz or cfg.env.control_hz)
+    substeps = max(1, int(round(cfg.env.control_hz * cfg.env.substeps / hz)))
+    locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
+    hits = {}
+    for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
+        results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps,
+                               seed=int(cfg.train.validation_seed))
+        hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
+    rows = head_hits_by_arms(falls, hits)
+    print(f"{cfg.direction.name}, {count} validation falls at {hz:g} Hz; overall head-hit rate: "
+          + ", ".join(f"{n} {np.mean(h):.2f}" for n, h in hits.items()))
+    print(format_by_arms(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": count,
+                                               "control_hz": hz, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
