@@ -142,22 +142,21 @@ def main(argv: list[str] | None = None) -> None:
     if not (folder / "config.yaml").is_file():
         raise SystemExit(f"{folder}: no config.yaml; give a run directory or a shipped controller folder")
     cfg = OmegaConf.load(folder / "config.yaml")
-    count = int(args.falls or cfg.train.validation_falls)
-    falls = validation_falls(cfg.direction.name, cfg.env.falls, count, int(cfg.train.validation_seed))
-    hz = float(cfg.train.validation_hz or cfg.env.control_hz)
-    substeps = max(1, int(round(cfg.env.control_hz * cfg.env.substeps / hz)))
+    if args.falls:
+        cfg = OmegaConf.merge(cfg, {"train": {"validation_falls": args.falls}})
+    validator = Validator(cfg)  # the run's own validation falls, rate and seed
+    falls, (hz, substeps) = validator.falls, validator.validation_rate
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     hits = {}
     for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
-        results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps,
-                               seed=int(cfg.train.validation_seed))
+        results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
     rows = head_hits_by_arms(falls, hits)
-    print(f"{cfg.direction.name}, {count} validation falls at {hz:g} Hz; overall head-hit rate: "
+    print(f"{cfg.direction.name}, {len(falls)} validation falls at {hz:g} Hz; overall head-hit rate: "
           + ", ".join(f"{n} {np.mean(h):.2f}" for n, h in hits.items()))
     print(format_by_arms(rows))
     if args.json:
-        Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": count,
+        Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
                                                "control_hz": hz, "rows": rows}, indent=1))
 
 
