@@ -26,6 +26,7 @@ import numpy as np
 from safefall.config import fall_ranges
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
 from safefall.falls import FallSampler, FallSpec, arm_pose, test_cases
+from safefall.model import joint_ranges_deg
 
 
 def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
@@ -68,9 +69,14 @@ class Validator:
         self.test_rate = (float(cfg.task.control_hz), int(cfg.task.substeps))
         self.seed = int(cfg.train.validation_seed)
 
-    def __call__(self, controller: Controller) -> Score:
+    def run(self, controller: Controller) -> dict[str, dict[str, Any]]:
+        """Each validation fall's impacts (by fall name), at the validation rate."""
         results, _ = run_falls(self.env_cfg, controller, self.falls, control_hz=self.validation_rate[0],
                                substeps=self.validation_rate[1], seed=self.seed)
+        return results
+
+    def __call__(self, controller: Controller) -> Score:
+        results = self.run(controller)
         tests, _ = run_falls(self.env_cfg, controller, self.cases, control_hz=self.test_rate[0],
                              substeps=self.test_rate[1], seed=self.seed)
         results.update(tests)
@@ -90,7 +96,6 @@ def arms_back(fall: FallSpec) -> float:
     Training falls draw the arms uniformly (4.1.2), and the co-contracted arms are the only thing
     that can catch the torso of a forward fall, so this one number sorts validation falls by how
     much help the legs get."""
-    from safefall.model import joint_ranges_deg
     ranges = joint_ranges_deg(("shoulder2_right", "shoulder2_left"))
     arms = {**arm_pose("mid"), **fall.arms}
     (r_lo, r_hi), (l_lo, l_hi) = ranges["shoulder2_right"], ranges["shoulder2_left"]
@@ -116,6 +121,7 @@ def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
 
 
 def format_by_arms(rows: list[dict[str, Any]]) -> str:
+    """``head_hits_by_arms`` as a text table, one row per arms-back bin."""
     names = [k for k in rows[0] if k not in ("arms_back", "falls")]
     lines = ["arms back    falls  " + "  ".join(f"{n:>8s}" for n in names)]
     for r in rows:
@@ -145,11 +151,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.falls:
         cfg = OmegaConf.merge(cfg, {"train": {"validation_falls": args.falls}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
-    falls, (hz, substeps) = validator.falls, validator.validation_rate
+    falls, hz = validator.falls, validator.validation_rate[0]
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     hits = {}
     for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
-        results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
+        results = validator.run(controller)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
     rows = head_hits_by_arms(falls, hits)
     print(f"{cfg.direction.name}, {len(falls)} validation falls at {hz:g} Hz; overall head-hit rate: "
