@@ -45,6 +45,7 @@ class FallsConfig:
     mass_kg: list[float] = field(default_factory=lambda: [70.0, 90.0])  # total mass range (T_M-/T_M+ ends)
     jitter: float = 0.01  # uniform noise on every initial position/velocity of training falls
     pelvis_height_m: float = 0.87  # pelvis height is this times cos(0.75 * tilt) (reference-facts)
+    arms_back_fraction: float = 0.0  # training only: share of falls with both arms in the back half of shoulder2 (not in 4.1.2)
 
 
 @dataclass
@@ -333,3 +334,5 @@ def validate(cfg: Any) -> None:
     positive("env.falls.direction_halfwidth_deg", e.falls.direction_halfwidth_deg, strict=False)
     positive("env.falls.jitter", e.falls.jitter, strict=False)
     positive("env.falls.pelvis_height_m", e.falls.pelvis_height_m)
+    if not 0.0 <= e.falls.arms_back_fraction <= 1.0:
+        raise ConfigError(f"env.falls.arms_back_fraction={e.falls.arms_back_fraction} must be in [0, 1]")

@@ -143,19 +143,34 @@ class FallSampler:
 
     The total mass (item 4) is the middle of its range here: it is drawn at reset by the
     ``MassRandomisation`` transform, so that it is one switch to turn off and tested on its own.
+
+    ``arms_back_fraction`` is safefall's one deviation from the uniform 4.1.2 distribution, off
+    (0) by default: that fraction of falls draws both shoulder2 angles from the backward half of
+    their range (arms pointing behind the body, where T_AS and T_AB sit), the falls a forward
+    controller still hits its head in. Validation falls and test cases never use it.
     """
 
-    def __init__(self, direction: str, ranges: FallRanges = FallRanges()):
+    def __init__(self, direction: str, ranges: FallRanges = FallRanges(), arms_back_fraction: float = 0.0):
+        if not 0.0 <= arms_back_fraction <= 1.0:
+            raise ValueError(f"arms_back_fraction must be in [0, 1], got {arms_back_fraction}")
         self.direction = direction
         self.axis_deg = direction_axis(direction)
         self.ranges = ranges
+        self.arms_back_fraction = float(arms_back_fraction)
         self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
+        # the backward half of each shoulder2 range: low end for the right arm, high for the left
+        (r_lo, r_hi), (l_lo, l_hi) = self._arm_ranges["shoulder2_right"], self._arm_ranges["shoulder2_left"]
+        self._back_ranges = {"shoulder2_right": (r_lo, 0.5 * (r_lo + r_hi)),
+                             "shoulder2_left": (0.5 * (l_lo + l_hi), l_hi)}
 
     def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray | None = None) -> list[FallSpec]:
         r = self.ranges
         out = []
         for _ in range(count):
             arms = {j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._arm_ranges.items()}
+            # draw only when enabled, so that the default keeps every seed's sequence of falls
+            if self.arms_back_fraction > 0.0 and rng.random() < self.arms_back_fraction:
+                arms.update({j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._back_ranges.items()})
             out.append(FallSpec(
                 name=f"{self.direction}_train",
                 direction_deg=float(self.axis_deg + rng.uniform(-r.direction_halfwidth_deg, r.direction_halfwidth_deg)),

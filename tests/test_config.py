@@ -22,6 +22,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.episode_s=-1", "env.episode_s"),
     ("env.falls.mass_kg=[90,70]", "env.falls.mass_kg"),
     ("env.input_noise=-0.1", "env.input_noise"),
+    ("env.falls.arms_back_fraction=1.5", "env.falls.arms_back_fraction"),
     ("task.control_hz=0", "task.control_hz"),
     ("device=tpu", "device"),
 ])

@@ -34,6 +34,25 @@ def test_sampler_is_reproducible_under_a_seed():
     assert a != c
 
 
+def test_arms_back_oversampling_is_off_by_default_and_keeps_the_fall_sequence():
+    a = FallSampler("forward").sample(np.random.default_rng(3), 20)
+    b = FallSampler("forward", arms_back_fraction=0.0).sample(np.random.default_rng(3), 20)
+    assert a == b
+
+
+def test_arms_back_oversampling_draws_that_share_of_falls_with_both_arms_behind():
+    ranges = joint_ranges_deg(("shoulder2_right", "shoulder2_left"))
+    r_mid, l_mid = (0.5 * sum(ranges["shoulder2_right"]), 0.5 * sum(ranges["shoulder2_left"]))
+    def behind(falls):  # right arm back at the low end of its range, left at the high end
+        return np.mean([f.arms["shoulder2_right"] <= r_mid and f.arms["shoulder2_left"] >= l_mid for f in falls])
+    uniform = behind(FallSampler("forward").sample(np.random.default_rng(0), 2000))
+    mixed = behind(FallSampler("forward", arms_back_fraction=0.5).sample(np.random.default_rng(0), 2000))
+    every = behind(FallSampler("forward", arms_back_fraction=1.0).sample(np.random.default_rng(0), 200))
+    assert abs(uniform - 0.25) < 0.04 and abs(mixed - (0.5 + 0.5 * 0.25)) < 0.04 and every == 1.0
+    with pytest.raises(ValueError, match=r"arms_back_fraction must be in \[0, 1\]"):
+        FallSampler("forward", arms_back_fraction=1.5)
+
+
 def test_unknown_direction_names_the_valid_choices():
     with pytest.raises(ValueError, match=r"unknown direction 'sideways'.*\['backward', 'forward'\]"):
         FallSampler("sideways")

@@ -23,6 +23,12 @@ def test_validation_falls_cover_the_training_ranges_mass_included():
     assert all(f.jitter == r.jitter for f in falls)  # the training falls' jitter too
 
 
+def test_validation_falls_stay_uniform_when_training_oversamples_arms_back():
+    """Checkpoints are chosen on the thesis's distribution (4.1.2), whatever the training mix."""
+    assert validation_falls("forward", FallsConfig(arms_back_fraction=1.0), 16, seed=7) == \
+        validation_falls("forward", FallsConfig(), 16, seed=7)
+
+
 def test_fewer_validation_head_hits_win_then_slower_head_impacts():
     base = Score(0.5, 2.0, 3, 9)
     assert Score(0.25, 3.0, 9, 9).better_than(base)  # test-case hits play no part
