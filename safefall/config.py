@@ -8,6 +8,7 @@ thesis's (Appendix C, Tables 1-2; section 4.1) or, where it is silent, reference
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -214,6 +215,16 @@ def register_configs() -> None:
     cs.store(name="base_config", node=Config)
     cs.store(group="env", name="fall_schema", node=EnvConfig)
     cs.store(group="env", name="gym_schema", node=GymEnvConfig)
+
+
+def load_run_config(path: str | Path) -> DictConfig:
+    """A run's saved ``config.yaml`` on today's schema: keys added since the run was made take
+    their defaults, so an older run directory or shipped controller still loads."""
+    saved = OmegaConf.load(path)
+    env_schema = GymEnvConfig if saved.get("env", {}).get("kind") == "gym" else EnvConfig
+    base = OmegaConf.merge(OmegaConf.structured(Config), {"env": OmegaConf.structured(env_schema)})
+    OmegaConf.set_struct(base, False)  # keep keys a newer schema dropped rather than fail on them
+    return OmegaConf.merge(base, saved)
 
 
 def physics_options(cfg: PhysicsConfig | DictConfig) -> PhysicsOptions:

@@ -23,7 +23,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
-from safefall.config import fall_ranges
+from safefall.config import fall_ranges, load_run_config
 from safefall.factory import make_environment, zero_policy
 from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
@@ -84,7 +84,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Control
     except (KeyError, RuntimeError) as err:
         raise ckpt.CheckpointError(f"{file} is not a safefall policy ({err})") from None
     config = file.parent / "config.yaml"
-    env_cfg = OmegaConf.load(config).env if config.is_file() else None
+    env_cfg = load_run_config(config).env if config.is_file() else None
     return policy_controller(actor, device, env_cfg)
 
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from safefall.config import fall_ranges
+from safefall.config import fall_ranges, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
 from safefall.falls import FallSampler, FallSpec, arm_pose, test_cases
 from safefall.model import joint_ranges_deg
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> None:
     folder = Path(args.checkpoint)
     if not (folder / "config.yaml").is_file():
         raise SystemExit(f"{folder}: no config.yaml; give a run directory or a shipped controller folder")
-    cfg = OmegaConf.load(folder / "config.yaml")
+    cfg = load_run_config(folder / "config.yaml")
     if args.falls:
         cfg = OmegaConf.merge(cfg, {"train": {"validation_falls": args.falls}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed

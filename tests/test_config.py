@@ -4,7 +4,7 @@ import pytest
 from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
-from safefall.config import ConfigError, validate
+from safefall.config import ConfigError, load_run_config, validate
 
 
 def test_defaults_are_the_thesis_values(make_cfg):
@@ -47,3 +47,14 @@ def test_unknown_keys_are_rejected(make_cfg):
     with pytest.raises(Exception, match="buffer"):
         make_cfg("env.buffer=3")
     assert ValidationError  # the structured schema is what rejects them
+
+
+def test_an_older_run_config_loads_with_todays_defaults_for_new_keys(make_cfg, tmp_path):
+    """Run directories and shipped controllers outlive schema changes (validation, evaluation)."""
+    saved = OmegaConf.to_container(make_cfg("agent.hidden_units=64"), resolve=True)
+    del saved["train"]["validation_hz"], saved["env"]["falls"]["arms_back_fraction"]
+    (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(saved))
+    cfg = load_run_config(tmp_path / "config.yaml")
+    assert cfg.train.validation_hz is None and cfg.env.falls.arms_back_fraction == 0.0
+    assert cfg.agent.hidden_units == 64
+    validate(cfg)
