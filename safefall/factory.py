@@ -61,6 +61,8 @@ def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) 
     """Max |input| of the fall env's observation under random actions (Appendix A), cached."""
     plain = OmegaConf.to_container(env_cfg, resolve=True) if OmegaConf.is_config(env_cfg) else dict(env_cfg)
     plain = {k: v for k, v in plain.items() if k not in ("num_envs", "input_noise")}
+    # the probe draws uniform falls, so the training-only arm-pose mix does not change its result
+    plain["falls"] = {k: v for k, v in plain["falls"].items() if k != "arms_back_fraction"}
     parts = {"kind": "fall", "env": plain, "seed": seed}
 
     def measure() -> torch.Tensor:
