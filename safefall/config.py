@@ -71,6 +71,7 @@ class EnvConfig:
     probe_steps: int = 100000  # random-action steps measuring max |input| (Appendix A: 100,000), cached
     probe_envs: int = 64  # parallel falls of the probe
     contact_force_threshold_n: float = 1.0  # a floor contact counts as a hit from this normal force
+    observe_arms: bool = False  # also give the policy the 9 upper-body joint angles (not in 4.1.4: the exo cannot sense them)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     falls: FallsConfig = field(default_factory=FallsConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -37,7 +37,7 @@ from torchrl.envs import EnvBase
 from safefall import reward as R
 from safefall.falls import FallSource, FallSpec
 from safefall.impacts import ImpactRecorder
-from safefall.model import ACTUATED_JOINTS, BODY_PARTS, IMU_SITES, Humanoid, PhysicsOptions, load_model
+from safefall.model import ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid, PhysicsOptions, load_model
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -45,6 +45,15 @@ POLICY_OBSERVATION_KEYS: tuple[str, ...] = (
     "actuator_pos", "actuator_vel", "actuator_torque", "mass",
     "imu_accel", "imu_gyro", "imu_velocity", "imu_gravity",
 )
+#: Opt-in extra input, not in the thesis (``env.observe_arms``): the co-contracted upper body's
+#: joint angles (rad), which the exoskeleton's own sensors cannot see. Appended after the
+#: thesis's 97 inputs, so their layout is unchanged.
+ARM_OBSERVATION_KEYS: tuple[str, ...] = ("arm_pos",)
+
+
+def policy_observation_keys(observe_arms: bool = False) -> tuple[str, ...]:
+    """What ``ObservationAssembly`` concatenates: the thesis's inputs (4.1.4), plus the arm pose."""
+    return POLICY_OBSERVATION_KEYS + (ARM_OBSERVATION_KEYS if observe_arms else ())
 
 
 #: MuJoCo's warnings for a diverged state (it then resets the data silently, so we must look).
@@ -53,7 +62,7 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 
 
 #: Float outputs of a step that sit at the root of the TensorDict (besides reward and done).
-_OBS_FLOAT_KEYS = POLICY_OBSERVATION_KEYS + ("time", "head_height", "reward_future", "reward_immediate")
+_OBS_FLOAT_KEYS = POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS + ("time", "head_height", "reward_future", "reward_immediate")
 
 
 def _float_layout() -> tuple[dict[str, slice], int]:
@@ -61,7 +70,7 @@ def _float_layout() -> tuple[dict[str, slice], int]:
     a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
     widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
               "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
-              "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
+              "arm_pos": len(COCONTRACTED_JOINTS), "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
               **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
     layout, start = {}, 0
     for key, w in widths.items():
@@ -154,7 +163,7 @@ class FallEnv(EnvBase):
         self.observation_spec = Composite(
             actuator_pos=f(a), actuator_vel=f(a), actuator_torque=f(a), mass=f(1),
             imu_accel=f(i3), imu_gyro=f(i3), imu_velocity=f(i3), imu_gravity=f(i3),
-            time=f(1), head_height=f(1),
+            arm_pos=f(len(COCONTRACTED_JOINTS)), time=f(1), head_height=f(1),
             reward_future=f(1), reward_immediate=f(1),
             reward_terms=Composite({t: f(1) for t in R.TERMS}, shape=(n,), device=self.device),
             impacts=Composite(
@@ -320,6 +329,7 @@ class FallEnv(EnvBase):
                                            if locked else d.qfrc_actuator[h.actuated_dof])
             row[lay["imu_accel"].start:lay["imu_velocity"].stop] = d.sensordata[imu]
             row[lay["imu_gravity"]] = h.imu_gravity(d)
+            row[lay["arm_pos"]] = d.qpos[h.cocontracted_qpos]
             row[lay["mass"].start] = self.models[i].body_subtreemass[0]
             row[lay["time"].start] = d.time
             row[lay["p"].start] = h.weighted_com_height(d)

@@ -11,7 +11,7 @@ from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, 
 from torchrl.envs.libs.gym import GymEnv
 
 from safefall.config import fall_ranges, physics_options, reward_weights
-from safefall.env import FallEnv
+from safefall.env import FallEnv, policy_observation_keys
 from safefall.falls import FallSampler, FallSource
 from safefall.probe import cached_input_scale, probe_input_scale
 from safefall.reward import TERMS
@@ -38,14 +38,15 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         physics=physics_options(env_cfg.physics), reward_weights=reward_weights(env_cfg.reward),
         actuation=actuation, locked_stiffness=locked_stiffness, locked_damping=locked_damping,
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
-        contact_force_threshold_n=float(env_cfg.contact_force_threshold_n), 
+        contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         seed=seed, device=device,
     )
     transforms = []
     if env_cfg.randomise_mass if randomise_mass is None else randomise_mass:
         lo, hi = env_cfg.falls.mass_kg
         transforms.append(MassRandomisation(lo, hi))
-    transforms += [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly()]
+    keys = policy_observation_keys(bool(getattr(env_cfg, "observe_arms", False)))
+    transforms += [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly(keys)]
     if episode_sums:
         transforms.append(EpisodeSums(in_keys=["reward"] + [("reward_terms", t) for t in TERMS],
                                       out_keys=["episode_reward"] + [("episode_terms", t) for t in TERMS]))

@@ -89,7 +89,8 @@ class ActionLowPass(Transform):
 class ObservationAssembly(CatTensors):
     """The policy input of section 4.1.4, concatenated in a fixed order into ``"observation"``:
     actuator angle, velocity and applied torque (8 each), total mass, and per IMU the
-    accelerometer, gyroscope, velocimeter and gravity vector (6 IMUs x 3 axes each): 97 numbers."""
+    accelerometer, gyroscope, velocimeter and gravity vector (6 IMUs x 3 axes each): 97 numbers;
+    106 with ``env.observe_arms`` (``policy_observation_keys``), the arm pose appended last."""
 
     def __init__(self, in_keys: Sequence[str] = POLICY_OBSERVATION_KEYS, out_key: str = "observation"):
         super().__init__(in_keys=list(in_keys), out_key=out_key, del_keys=False, sort=False)

@@ -8,6 +8,7 @@ from torchrl.envs.utils import check_env_specs, step_mdp
 
 from safefall.env import FallEnv
 from safefall.falls import FallSampler, FixedFalls, test_cases
+from safefall.model import COCONTRACTED_JOINTS
 from safefall.transforms import ActionLowPass, MassRandomisation, ObservationAssembly
 
 
@@ -119,6 +120,18 @@ def test_observations_have_the_thesis_inputs():
     # gravity sensor: |g| = 9.81 per IMU
     g = td["imu_gravity"].reshape(6, 3).norm(dim=-1)
     torch.testing.assert_close(g, torch.full((6,), 9.81))
+
+
+def test_arm_pose_is_an_opt_in_input_appended_after_the_thesis_inputs(make_cfg):
+    """env.observe_arms: the 9 upper-body angles (rad) of the fall's arms, after the 97 inputs."""
+    from safefall.factory import make_environment
+    fall = test_cases("forward")[8]  # T_AB: arms back
+    plain = make_environment(make_cfg().env, FixedFalls([fall]), randomise_mass=False).reset()
+    armed = make_environment(make_cfg("env.observe_arms=true").env, FixedFalls([fall]), randomise_mass=False).reset()
+    assert plain["observation"].shape == (1, 97) and armed["observation"].shape == (1, 106)
+    torch.testing.assert_close(armed["observation"][:, :97], plain["observation"])
+    want = torch.tensor([np.radians(fall.arms[j]) for j in COCONTRACTED_JOINTS], dtype=torch.float32)
+    torch.testing.assert_close(armed["observation"][0, 97:], want, atol=0.011, rtol=0)  # 0.01 jitter at most
 
 
 def test_unstable_simulation_raises_a_clear_error():

@@ -48,6 +48,17 @@ def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
     assert again["cases"] == first["cases"]
 
 
+def test_a_policy_trained_on_the_arm_pose_is_evaluated_with_it(make_cfg, tmp_path):
+    """env.observe_arms travels with the run's config: evaluation needs no extra override."""
+    from safefall.evaluate import evaluate
+    run = tmp_path / "run"
+    run.mkdir()
+    first = train(make_cfg(*small(tmp_path, "train.steps=150", "env.observe_arms=true")), run)
+    assert load(run / "policy.pt")["input_scale"].numel() == 106
+    again = evaluate(make_cfg(*small(tmp_path), "task=evaluate", "controller=policy", f"checkpoint={run}"))
+    assert again["cases"] == first["cases"]
+
+
 def test_the_shipped_policy_is_the_one_best_on_validation_falls(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()
