@@ -37,7 +37,8 @@ from torchrl.envs import EnvBase
 from safefall import reward as R
 from safefall.falls import FallSource, FallSpec
 from safefall.impacts import ImpactRecorder
-from safefall.model import ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid, PhysicsOptions, load_model
+from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid, PhysicsOptions,
+                            load_model)
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -62,7 +63,8 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 
 
 #: Float outputs of a step that sit at the root of the TensorDict (besides reward and done).
-_OBS_FLOAT_KEYS = POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS + ("time", "head_height", "reward_future", "reward_immediate")
+_OBS_FLOAT_KEYS = (POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS
+                   + ("time", "head_height", "reward_future", "reward_immediate"))
 
 
 def _float_layout() -> tuple[dict[str, slice], int]:
@@ -70,7 +72,8 @@ def _float_layout() -> tuple[dict[str, slice], int]:
     a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
     widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
               "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
-              "arm_pos": len(COCONTRACTED_JOINTS), "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
+              "arm_pos": len(COCONTRACTED_JOINTS),
+              "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
               **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
     layout, start = {}, 0
     for key, w in widths.items():

@@ -52,9 +52,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     # ---- environment and agent ------------------------------------------------------------
     if fall:
-        env = make_environment(cfg.env, FallSampler(cfg.direction.name, fall_ranges(cfg.env.falls),
-                                           cfg.env.falls.arms_back_fraction),
-                               episode_sums=True, seed=cfg.seed)
+        sampler = FallSampler(cfg.direction.name, fall_ranges(cfg.env.falls), cfg.env.falls.arms_back_fraction)
+        env = make_environment(cfg.env, sampler, episode_sums=True, seed=cfg.seed)
         input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)
     else:
