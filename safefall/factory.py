@@ -45,7 +45,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
     if env_cfg.randomise_mass if randomise_mass is None else randomise_mass:
         lo, hi = env_cfg.falls.mass_kg
         transforms.append(MassRandomisation(lo, hi))
-    keys = policy_observation_keys(bool(getattr(env_cfg, "observe_arms", False)))
+    keys = policy_observation_keys(bool(env_cfg.observe_arms))
     transforms += [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly(keys)]
     if episode_sums:
         transforms.append(EpisodeSums(in_keys=["reward"] + [("reward_terms", t) for t in TERMS],

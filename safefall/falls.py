@@ -100,6 +100,15 @@ def arm_pose(pose: str) -> dict[str, float]:
     return {**mid, **arms, "elbow_right": -90.0, "elbow_left": -90.0}
 
 
+def shoulder_back_halves() -> dict[str, tuple[float, float]]:
+    """Each shoulder2 range from its middle to its backward end (deg): the right arm points back
+    at the low end of its range, the left at the high end (T_AB's -85 / +85 deg, reference-facts).
+    The one place that says which way is "back", for the sampler and ``arms_back`` alike."""
+    ranges = joint_ranges_deg(("shoulder2_right", "shoulder2_left"))
+    (r_lo, r_hi), (l_lo, l_hi) = ranges["shoulder2_right"], ranges["shoulder2_left"]
+    return {"shoulder2_right": (0.5 * (r_lo + r_hi), r_lo), "shoulder2_left": (0.5 * (l_lo + l_hi), l_hi)}
+
+
 def test_cases(direction: str, ranges: FallRanges = FallRanges()) -> list[FallSpec]:
     """The nine test cases of section 4.2 for a direction; each changes one feature of T0.
 
@@ -158,10 +167,7 @@ class FallSampler:
         self.ranges = ranges
         self.arms_back_fraction = float(arms_back_fraction)
         self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
-        # the backward half of each shoulder2 range: low end for the right arm, high for the left
-        (r_lo, r_hi), (l_lo, l_hi) = self._arm_ranges["shoulder2_right"], self._arm_ranges["shoulder2_left"]
-        self._back_ranges = {"shoulder2_right": (r_lo, 0.5 * (r_lo + r_hi)),
-                             "shoulder2_left": (0.5 * (l_lo + l_hi), l_hi)}
+        self._back_ranges = {j: (min(mid, back), max(mid, back)) for j, (mid, back) in shoulder_back_halves().items()}
 
     def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray | None = None) -> list[FallSpec]:
         r = self.ranges

@@ -25,8 +25,7 @@ import numpy as np
 
 from safefall.config import fall_ranges, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
-from safefall.falls import FallSampler, FallSpec, arm_pose, test_cases
-from safefall.model import joint_ranges_deg
+from safefall.falls import FallSampler, FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
 def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
@@ -96,12 +95,9 @@ def arms_back(fall: FallSpec) -> float:
     Training falls draw the arms uniformly (4.1.2), and the co-contracted arms are the only thing
     that can catch the torso of a forward fall, so this one number sorts validation falls by how
     much help the legs get."""
-    ranges = joint_ranges_deg(("shoulder2_right", "shoulder2_left"))
     arms = {**arm_pose("mid"), **fall.arms}
-    (r_lo, r_hi), (l_lo, l_hi) = ranges["shoulder2_right"], ranges["shoulder2_left"]
-    right = (r_hi - arms["shoulder2_right"]) / (r_hi - r_lo)  # right arm: back at the low end
-    left = (arms["shoulder2_left"] - l_lo) / (l_hi - l_lo)  # left arm: back at the high end
-    return float((right + left) / 2)
+    scores = [0.5 + 0.5 * (arms[j] - mid) / (back - mid) for j, (mid, back) in shoulder_back_halves().items()]
+    return float(np.mean(scores))
 
 
 def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
