@@ -56,6 +56,7 @@ class RewardConfig:
     head: float = 0.2  # c3 (Eq. 4.6)
     actuation: float = 5e-3  # c4 (Eq. 4.7)
     head_height_m: float = 0.3  # c_h (Eq. 4.6)
+    upright: float = 0.0  # c_u, torso-tilt cost per step, -c_u (1 - cos tilt); not in the thesis, 0 = off
 
 
 @dataclass
@@ -243,7 +244,7 @@ def fall_ranges(cfg: FallsConfig | DictConfig) -> FallRanges:
 
 def reward_weights(cfg: RewardConfig | DictConfig) -> RewardWeights:
     return RewardWeights(impact=cfg.impact, energy=cfg.energy, head=cfg.head, actuation=cfg.actuation,
-                         head_height_m=cfg.head_height_m)
+                         head_height_m=cfg.head_height_m, upright=cfg.upright)
 
 
 def validate(cfg: Any) -> None:
@@ -333,6 +334,9 @@ def validate(cfg: Any) -> None:
     positive("env.probe_steps", e.probe_steps)
     positive("env.probe_envs", e.probe_envs)
     positive("env.contact_force_threshold_n", e.contact_force_threshold_n, strict=False)
+    for key in ("impact", "energy", "head", "actuation", "upright"):  # signs live in reward.py
+        positive(f"env.reward.{key}", getattr(e.reward, key), strict=False)
+    positive("env.reward.head_height_m", e.reward.head_height_m, strict=False)
     positive("env.physics.solver_iterations", e.physics.solver_iterations)
     positive("env.physics.cocontraction_stiffness", e.physics.cocontraction_stiffness, strict=False)
     positive("env.physics.cocontraction_damping", e.physics.cocontraction_damping, strict=False)

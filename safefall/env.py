@@ -68,12 +68,14 @@ _OBS_FLOAT_KEYS = (POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS
 
 
 def _float_layout() -> tuple[dict[str, slice], int]:
-    """Column ranges of every float output in the step buffer (``p`` is internal: Eq. 4.5's p_k)."""
+    """Column ranges of every float output in the step buffer (``p``, Eq. 4.5's p_k, and ``cos_tilt``,
+    the torso's, are internal)."""
     a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
     widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
               "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
               "arm_pos": len(COCONTRACTED_JOINTS),
-              "time": 1, "head_height": 1, "p": 1, "reward_future": 1, "reward_immediate": 1, "reward": 1,
+              "time": 1, "head_height": 1, "p": 1, "cos_tilt": 1,
+              "reward_future": 1, "reward_immediate": 1, "reward": 1,
               **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
     layout, start = {}, 0
     for key, w in widths.items():
@@ -337,6 +339,7 @@ class FallEnv(EnvBase):
             row[lay["time"].start] = d.time
             row[lay["p"].start] = h.weighted_com_height(d)
             row[lay["head_height"].start] = h.head_height(d)
+            row[lay["cos_tilt"].start] = h.torso_cos_tilt(d)
         p, head = buf[:, lay["p"].start].copy(), buf[:, lay["head_height"].start].copy()
         w, dt, zero = self.weights, self.control_dt, np.zeros(n)
         terms = {
@@ -344,6 +347,7 @@ class FallEnv(EnvBase):
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
             "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
             "actuation": R.actuation_cost(action, w) if step and not locked else zero,
+            "upright": R.torso_tilt_cost(buf[:, lay["cos_tilt"].start], w) if step else zero,
         }
         self._p_prev, self._head_prev = p, head
         for k, v in terms.items():

@@ -149,6 +149,7 @@ class Humanoid:
         self.hinge_jnt = np.array([j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE])
         self.floor_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.head_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "head")
+        self.torso_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
         # geom id -> Table 2 part index (-1: not a Table 2 part)
         self.geom_part = np.full(model.ngeom, -1, dtype=np.int64)
         for i, part in enumerate(BODY_PARTS):
@@ -206,6 +207,11 @@ class Humanoid:
     # ---- readers (dm_control style): what the task side may look at --------------------------
     def head_height(self, data: mujoco.MjData) -> float:
         return float(data.geom_xpos[self.head_geom, 2])
+
+    def torso_cos_tilt(self, data: mujoco.MjData) -> float:
+        """Cosine of the torso's tilt from vertical: the world z of its body z-axis (the torso
+        frame is world-aligned in the standing pose), 1 upright, 0 lying flat."""
+        return float(data.xmat[self.torso_body, 8])
 
     def weighted_com_height(self, data: mujoco.MjData) -> float:
         """p_k of Eq. 4.5: body heights weighted by mass times w_E, normalised.

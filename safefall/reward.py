@@ -2,7 +2,10 @@
 
 Eq. 4.1 treats them differently, so they stay apart: body impact (Eq. 4.4), vertical kinetic
 energy (Eq. 4.5) and head risk (Eq. 4.6) are the *future* part, which the reward rewriting
-spreads back over earlier steps; actuation cost (Eq. 4.7) is the *immediate* part.
+spreads back over earlier steps; actuation cost (Eq. 4.7) is the *immediate* part. A fifth term,
+torso tilt (``upright``), is not in the thesis and is off by default (weight 0): a dense, immediate
+cost on how far the torso leans from vertical, to test whether a forward fall that ends kneeling
+upright instead of prone over the knees (the thesis's own T_AS failure, 5.1) is learnable.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -13,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head")
-IMMEDIATE_TERMS: tuple[str, ...] = ("actuation",)
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
@@ -26,6 +29,7 @@ class RewardWeights:
     head: float = 0.2  # c3, head-impact risk (Eq. 4.6)
     actuation: float = 5e-3  # c4, quadratic actuation cost (Eq. 4.7)
     head_height_m: float = 0.3  # c_h, height of the head's centre below which risk counts
+    upright: float = 0.0  # c_u, torso-tilt cost per step (not in the thesis; 0 = off)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -47,3 +51,11 @@ def head_risk(h: np.ndarray, h_prev: np.ndarray, dt: float, w: RewardWeights) ->
 def actuation_cost(action: np.ndarray, w: RewardWeights) -> np.ndarray:
     """Eq. 4.7: R = -c4 sum_m a_m^2 over the motor activation signals (not torques)."""
     return -w.actuation * np.sum(action * action, axis=-1)
+
+
+def torso_tilt_cost(cos_tilt: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_u (1 - cos theta), theta the torso's tilt from vertical.
+
+    0 standing, -c_u lying flat, -2 c_u upside down; per control step, so a torso that ends the
+    2-s episode prone over the knees costs about c_u per remaining step. Off (c_u = 0) by default."""
+    return -w.upright * (1.0 - cos_tilt)

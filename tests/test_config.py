@@ -13,6 +13,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     assert cfg.env.lowpass_cutoff_hz == 30 and list(cfg.env.falls.mass_kg) == [70, 90]
     assert (cfg.env.reward.impact, cfg.env.reward.energy, cfg.env.reward.head, cfg.env.reward.actuation) == \
         (3e-6, 2.0, 0.2, 5e-3)
+    assert cfg.env.reward.upright == 0.0  # not in the thesis: off
     assert cfg.task.control_hz == 1000 and cfg.controller.name == "locked" and cfg.direction.name == "forward"
     validate(cfg)
 
@@ -23,6 +24,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.falls.mass_kg=[90,70]", "env.falls.mass_kg"),
     ("env.input_noise=-0.1", "env.input_noise"),
     ("env.falls.arms_back_fraction=1.5", "env.falls.arms_back_fraction"),
+    ("env.reward.upright=-0.1", "env.reward.upright"),
     ("task.control_hz=0", "task.control_hz"),
     ("device=tpu", "device"),
 ])

@@ -37,7 +37,30 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 
 def test_terms_split_into_future_and_immediate_parts():
-    assert R.FUTURE_TERMS == ("impact", "energy", "head") and R.IMMEDIATE_TERMS == ("actuation",)
+    assert R.FUTURE_TERMS == ("impact", "energy", "head") and R.IMMEDIATE_TERMS == ("actuation", "upright")
+
+
+def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
+    w = R.RewardWeights(upright=0.05)
+    cost = R.torso_tilt_cost(np.array([1.0, 0.0, -1.0]), w)
+    np.testing.assert_allclose(cost, [0.0, -0.05, -0.1])
+    assert R.torso_tilt_cost(np.array([0.0]), W)[0] == 0.0  # off by default (not in the thesis)
+
+
+def test_torso_tilt_cost_grows_as_a_forward_fall_tips_the_torso():
+    """Freed forward fall with the term on: the cost is 0 at the start and mounts as the torso
+    tips toward the floor, and it is part of the immediate (not rewritten) reward."""
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, reward_weights=R.RewardWeights(upright=0.05))
+    td = env.reset()
+    costs, immediate, actuation = [], [], []
+    for _ in range(env.max_steps):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        costs.append(td["next", "reward_terms", "upright"].item())
+        immediate.append(td["next", "reward_immediate"].item())
+        actuation.append(td["next", "reward_terms", "actuation"].item())
+        td = step_mdp(td)
+    assert -0.01 < costs[0] <= 0.0 and min(costs) < -0.04  # near 0 standing, near -c_u lying down
+    np.testing.assert_allclose(immediate, np.add(costs, actuation), atol=1e-6)
 
 
 def test_each_term_has_its_sign_over_a_real_fall():
@@ -57,5 +80,6 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
     assert (terms["actuation"] < 0).all()
     torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
-    torch.testing.assert_close(r["reward_immediate"], terms["actuation"])
+    assert (terms["upright"] == 0).all()  # off by default
+    torch.testing.assert_close(r["reward_immediate"], terms["actuation"] + terms["upright"])
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
