@@ -64,17 +64,16 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 
 #: Float outputs of a step that sit at the root of the TensorDict (besides reward and done).
 _OBS_FLOAT_KEYS = (POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS
-                   + ("time", "head_height", "reward_future", "reward_immediate"))
+                   + ("time", "head_height", "torso_cos_tilt", "reward_future", "reward_immediate"))
 
 
 def _float_layout() -> tuple[dict[str, slice], int]:
-    """Column ranges of every float output in the step buffer (``p``, Eq. 4.5's p_k, and ``cos_tilt``,
-    the torso's, are internal)."""
+    """Column ranges of every float output in the step buffer (``p`` is internal: Eq. 4.5's p_k)."""
     a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
     widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
               "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
               "arm_pos": len(COCONTRACTED_JOINTS),
-              "time": 1, "head_height": 1, "p": 1, "cos_tilt": 1,
+              "time": 1, "head_height": 1, "p": 1, "torso_cos_tilt": 1,
               "reward_future": 1, "reward_immediate": 1, "reward": 1,
               **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
     layout, start = {}, 0
@@ -168,7 +167,7 @@ class FallEnv(EnvBase):
         self.observation_spec = Composite(
             actuator_pos=f(a), actuator_vel=f(a), actuator_torque=f(a), mass=f(1),
             imu_accel=f(i3), imu_gyro=f(i3), imu_velocity=f(i3), imu_gravity=f(i3),
-            arm_pos=f(len(COCONTRACTED_JOINTS)), time=f(1), head_height=f(1),
+            arm_pos=f(len(COCONTRACTED_JOINTS)), time=f(1), head_height=f(1), torso_cos_tilt=f(1),
             reward_future=f(1), reward_immediate=f(1),
             reward_terms=Composite({t: f(1) for t in R.TERMS}, shape=(n,), device=self.device),
             impacts=Composite(
@@ -339,7 +338,7 @@ class FallEnv(EnvBase):
             row[lay["time"].start] = d.time
             row[lay["p"].start] = h.weighted_com_height(d)
             row[lay["head_height"].start] = h.head_height(d)
-            row[lay["cos_tilt"].start] = h.torso_cos_tilt(d)
+            row[lay["torso_cos_tilt"].start] = h.torso_cos_tilt(d)
         p, head = buf[:, lay["p"].start].copy(), buf[:, lay["head_height"].start].copy()
         w, dt, zero = self.weights, self.control_dt, np.zeros(n)
         terms = {
@@ -347,7 +346,7 @@ class FallEnv(EnvBase):
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
             "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
             "actuation": R.actuation_cost(action, w) if step and not locked else zero,
-            "upright": R.torso_tilt_cost(buf[:, lay["cos_tilt"].start], w) if step else zero,
+            "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
         }
         self._p_prev, self._head_prev = p, head
         for k, v in terms.items():

@@ -28,6 +28,7 @@ from safefall.factory import make_environment, zero_policy
 from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
 from safefall.model import ACTUATED_JOINTS, PART_NAMES, default_humanoid
+from safefall.reward import TERMS
 from safefall.rubric import RubricConfig, score_case
 
 
@@ -112,11 +113,15 @@ def evaluation_falls(cfg: Any) -> list[FallSpec]:
 
 @torch.no_grad()
 def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, control_hz: float,
-              substeps: int, seed: int, device: str = "cpu", record: bool = False,
+              substeps: int, seed: int, device: str = "cpu", record: bool = False, sums: bool = False,
               input_scale: torch.Tensor | None = None) -> tuple[dict[str, dict[str, Any]], list[dict] | None]:
     """Run every fall to the end of its episode in one batched env, one batched policy call per
     control step. Returns each fall's impacts (by name) and, with ``record``, each fall's full-rate
-    time series (``t``, actuator torques, angles and speeds, part heights, torso velocity)."""
+    time series (``t``, actuator torques, angles and speeds, part heights, torso velocity).
+
+    With ``sums``, each fall's entry also holds ``episode_sums``: every reward term (section
+    4.1.3) summed over the episode, and ``torso_tilt``, the sum of (1 - cos tilt) of the torso,
+    whatever its reward weight: what the reward saw of the fall, for diagnosis."""
     env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
@@ -124,8 +129,14 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     base = env.base_env
     td = env.reset()
     frames: list[dict[str, np.ndarray]] = []
+    totals = {t: np.zeros(len(falls)) for t in (*TERMS, "torso_tilt")}
     for _ in range(base.max_steps):
         td = env.step(controller.policy(td))
+        if sums:
+            nxt = td["next"]
+            for t in TERMS:
+                totals[t] += nxt["reward_terms", t].numpy()[:, 0]
+            totals["torso_tilt"] += 1.0 - nxt["torso_cos_tilt"].numpy()[:, 0]
         if record:
             snap = base.snapshot()
             snap["actuator_torque"] = td["next", "actuator_torque"].numpy().astype(np.float64)
@@ -137,6 +148,8 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     for i, fall in enumerate(falls):
         case = summarise(rec.max_force[i], rec.impact_velocity[i], rec.hit[i], rec.first_contact_s[i])
         case["fall"] = fall.to_dict()
+        if sums:
+            case["episode_sums"] = {t: float(v[i]) for t, v in totals.items()}
         cases[fall.name] = case
     series = None
     if record:

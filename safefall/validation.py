@@ -68,10 +68,11 @@ class Validator:
         self.test_rate = (float(cfg.task.control_hz), int(cfg.task.substeps))
         self.seed = int(cfg.train.validation_seed)
 
-    def run(self, controller: Controller) -> dict[str, dict[str, Any]]:
-        """Each validation fall's impacts (by fall name), at the validation rate."""
+    def run(self, controller: Controller, sums: bool = False) -> dict[str, dict[str, Any]]:
+        """Each validation fall's impacts (by fall name), at the validation rate; with ``sums``,
+        its reward terms summed over the episode too (``run_falls``)."""
         results, _ = run_falls(self.env_cfg, controller, self.falls, control_hz=self.validation_rate[0],
-                               substeps=self.validation_rate[1], seed=self.seed)
+                               substeps=self.validation_rate[1], seed=self.seed, sums=sums)
         return results
 
     def __call__(self, controller: Controller) -> Score:
@@ -116,6 +117,16 @@ def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
     return rows
 
 
+def sums_by_head_hit(cases: dict[str, dict[str, Any]]) -> dict[str, dict[str, float | None]]:
+    """Mean ``episode_sums`` (from ``run_falls(..., sums=True)``) over the falls that hit the head
+    and those that do not: how much of a head hit the reward terms see, and how the fall ends."""
+    hit = [c for c in cases.values() if c["head_hit"]]
+    miss = [c for c in cases.values() if not c["head_hit"]]
+    keys = next(iter(cases.values()))["episode_sums"].keys()
+    mean = lambda group, k: float(np.mean([c["episode_sums"][k] for c in group])) if group else None  # noqa: E731
+    return {k: {"head_hit": mean(hit, k), "no_head_hit": mean(miss, k)} for k in keys}
+
+
 def format_by_arms(rows: list[dict[str, Any]]) -> str:
     """``head_hits_by_arms`` as a text table, one row per arms-back bin."""
     names = [k for k in rows[0] if k not in ("arms_back", "falls")]
@@ -139,6 +150,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("checkpoint", help="a run directory or controller folder (policy.pt + config.yaml)")
     parser.add_argument("--falls", type=int, default=None, help="validation falls (default: the run's)")
     parser.add_argument("--json", default=None, help="also write the table here")
+    parser.add_argument("--terms", action="store_true",
+                        help="also print each reward term and the torso tilt, summed over the episode, "
+                             "averaged over the falls that hit the head and those that do not")
     args = parser.parse_args(argv)
     folder = Path(args.checkpoint)
     if not (folder / "config.yaml").is_file():
@@ -150,16 +164,24 @@ def main(argv: list[str] | None = None) -> None:
     falls, hz = validator.falls, validator.validation_rate[0]
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     hits = {}
+    terms = {}
     for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
-        results = validator.run(controller)
+        results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
+        if args.terms:
+            terms[name] = sums_by_head_hit(results)
     rows = head_hits_by_arms(falls, hits)
     print(f"{cfg.direction.name}, {len(falls)} validation falls at {hz:g} Hz; overall head-hit rate: "
           + ", ".join(f"{n} {np.mean(h):.2f}" for n, h in hits.items()))
     print(format_by_arms(rows))
+    for name, table in terms.items():
+        print(f"{name}: episode sums, mean over falls that hit the head / that do not")
+        for k, v in table.items():
+            cell = lambda x: "       -" if x is None else f"{x:8.3f}"  # noqa: E731
+            print(f"  {k:11s} {cell(v['head_hit'])} / {cell(v['no_head_hit'])}")
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
-                                               "control_hz": hz, "rows": rows}, indent=1))
+                                               "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
 
 
 if __name__ == "__main__":

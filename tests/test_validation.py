@@ -43,3 +43,24 @@ def test_validation_falls_run_at_the_training_rate_and_test_cases_at_1_khz(make_
     assert v.validation_rate == (100.0, 2) and v.test_rate == (1000.0, 1)
     assert len(v.falls) == 3 and [c.name for c in v.cases][0] == "T0"
     assert Validator(make_cfg("train.validation_hz=1000")).validation_rate == (1000.0, 1)
+
+
+def test_episode_sums_split_the_reward_by_head_hit(make_cfg):
+    """Locked joints on three validation falls: every reward term and the torso tilt are summed
+    per fall; the locked baseline pays no actuation, and a fall's torso ends tilted."""
+    from omegaconf import OmegaConf
+
+    from safefall.evaluate import make_controller
+    from safefall.reward import TERMS
+    from safefall.validation import Validator, sums_by_head_hit
+    cfg = make_cfg("train.validation_falls=3")
+    v = Validator(cfg)
+    cases = v.run(make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})), sums=True)
+    for case in cases.values():
+        assert set(case["episode_sums"]) == {*TERMS, "torso_tilt"}
+        assert case["episode_sums"]["actuation"] == 0.0 and case["episode_sums"]["upright"] == 0.0
+        assert case["episode_sums"]["torso_tilt"] > 10.0  # 200 steps, most of them lying down
+    table = sums_by_head_hit(cases)
+    assert set(table["impact"]) == {"head_hit", "no_head_hit"}
+    assert "episode_sums" not in v.run(make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))[
+        next(iter(cases))]
