@@ -10,6 +10,7 @@ env:
   probe_steps: 100000
   probe_envs: 64
   contact_force_threshold_n: 1.0
+  observe_arms: false
   physics:
     solver_iterations: 50
     contact_solref:
@@ -39,12 +40,14 @@ env:
     - 90.0
     jitter: 0.01
     pelvis_height_m: 0.87
+    arms_back_fraction: 0.0
   reward:
     impact: 3.0e-06
     energy: 2.0
     head: 0.2
     actuation: 0.005
     head_height_m: 0.3
+    upright: 0.03
 direction:
   name: forward
   min_entropy: 0.0
