@@ -7,7 +7,7 @@ thesis's (Appendix C, Tables 1-2; section 4.1) or, where it is silent, reference
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Optional
 
@@ -334,9 +334,8 @@ def validate(cfg: Any) -> None:
     positive("env.probe_steps", e.probe_steps)
     positive("env.probe_envs", e.probe_envs)
     positive("env.contact_force_threshold_n", e.contact_force_threshold_n, strict=False)
-    for key in ("impact", "energy", "head", "actuation", "upright"):  # signs live in reward.py
-        positive(f"env.reward.{key}", getattr(e.reward, key), strict=False)
-    positive("env.reward.head_height_m", e.reward.head_height_m, strict=False)
+    for f in fields(RewardConfig):  # weights and c_h: their signs live in reward.py
+        positive(f"env.reward.{f.name}", getattr(e.reward, f.name), strict=False)
     positive("env.physics.solver_iterations", e.physics.solver_iterations)
     positive("env.physics.cocontraction_stiffness", e.physics.cocontraction_stiffness, strict=False)
     positive("env.physics.cocontraction_damping", e.physics.cocontraction_damping, strict=False)

@@ -174,10 +174,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{cfg.direction.name}, {len(falls)} validation falls at {hz:g} Hz; overall head-hit rate: "
           + ", ".join(f"{n} {np.mean(h):.2f}" for n, h in hits.items()))
     print(format_by_arms(rows))
+    cell = lambda x: "       -" if x is None else f"{x:8.3f}"  # noqa: E731
     for name, table in terms.items():
         print(f"{name}: episode sums, mean over falls that hit the head / that do not")
         for k, v in table.items():
-            cell = lambda x: "       -" if x is None else f"{x:8.3f}"  # noqa: E731
             print(f"  {k:11s} {cell(v['head_hit'])} / {cell(v['no_head_hit'])}")
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
