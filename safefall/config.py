@@ -243,8 +243,8 @@ def fall_ranges(cfg: FallsConfig | DictConfig) -> FallRanges:
 
 
 def reward_weights(cfg: RewardConfig | DictConfig) -> RewardWeights:
-    return RewardWeights(impact=cfg.impact, energy=cfg.energy, head=cfg.head, actuation=cfg.actuation,
-                         head_height_m=cfg.head_height_m, upright=cfg.upright)
+    """The env's weights from the config group: the two dataclasses name the same fields."""
+    return RewardWeights(**{f.name: float(getattr(cfg, f.name)) for f in fields(RewardWeights)})
 
 
 def validate(cfg: Any) -> None:
