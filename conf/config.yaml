@@ -6,7 +6,8 @@ defaults:
   - direction: forward      # forward | backward
   - controller: locked      # locked | freed | policy (evaluation)
   - task: train             # train | evaluate
-  - optional preset: null   # thesis
+  - optional preset: null   # thesis | fast
+  - optional preset_direction: ${preset}_${direction}  # e.g. fast_forward: a preset's per-direction part
   - _self_
 
 hydra:

@@ -9,6 +9,7 @@ import time
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from safefall.checkpoint import CheckpointError, load, save_atomic
 from safefall.config import ConfigError, validate
@@ -182,12 +183,46 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
-def test_fast_preset_changes_only_throughput_levers(make_cfg):
-    fast, thesis = make_cfg("preset=fast"), make_cfg()
+def test_fast_preset_changes_only_throughput_levers_for_backward_falls(make_cfg):
+    fast, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("direction=backward")
     assert fast.train.time_limit_min == 50 and fast.env.num_envs * fast.train.updates_per_step == 1
     for key in ("lr", "alpha_lr", "gamma", "tau", "buffer_size", "rewrite_lambda", "rewrite_horizon"):
         assert fast.agent[key] == thesis.agent[key], key
     assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
+
+
+def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cfg):
+    fast, thesis = make_cfg("preset=fast"), make_cfg()
+    assert fast.env.reward.upright > 0 and thesis.env.reward.upright == 0
+    fast.env.reward.upright = 0.0
+    assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
+
+
+def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):
+    assert make_cfg("preset=fast", "env.reward.upright=0").env.reward.upright == 0
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_fast_preset_is_the_configuration_that_trained_the_shipped_controller(make_cfg, direction):
+    """`python run.py preset=fast direction=D` retrains controllers/D: every setting in its
+    config.yaml is what the preset composes, and a key added since is at its default."""
+    preset = OmegaConf.to_container(make_cfg("preset=fast", f"direction={direction}"))
+    default = OmegaConf.to_container(make_cfg(f"direction={direction}"))
+    shipped = OmegaConf.to_container(OmegaConf.load(ROOT / "controllers" / direction / "config.yaml"))
+    for section in ("agent", "env", "train", "direction"):
+        got, want, base = _flat(preset[section]), _flat(shipped[section]), _flat(default[section])
+        for key in set(got) - {"progress"}:
+            assert got[key] == want.get(key, base[key]), f"{section}.{key}"
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
 
 
 def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path):
