@@ -149,6 +149,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m safefall.validation", description=main.__doc__)
     parser.add_argument("checkpoint", help="a run directory or controller folder (policy.pt + config.yaml)")
     parser.add_argument("--falls", type=int, default=None, help="validation falls (default: the run's)")
+    parser.add_argument("--hz", type=float, default=None,
+                        help="control rate of the falls (default: the run's validation rate); 1000 is the "
+                             "test cases' rate, to see whether the rate changes the ranking")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -160,6 +163,8 @@ def main(argv: list[str] | None = None) -> None:
     cfg = load_run_config(folder / "config.yaml")
     if args.falls:
         cfg = OmegaConf.merge(cfg, {"train": {"validation_falls": args.falls}})
+    if args.hz:
+        cfg = OmegaConf.merge(cfg, {"train": {"validation_hz": args.hz}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
     falls, hz = validator.falls, validator.validation_rate[0]
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))

@@ -244,3 +244,9 @@ def test_multirun_on_the_submitit_local_launcher(tmp_path):
     results = sorted((tmp_path / "sweep").rglob("results.json"))
     assert len(results) == 2
     assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
+
+
+def test_the_fast_presets_forward_part_can_be_left_out(make_cfg):
+    """`'~preset_direction'` composes the fast preset as the pre-U10 forward runs used it."""
+    cfg = make_cfg("preset=fast", "~preset_direction")
+    assert cfg.env.reward.upright == 0 and cfg.agent.hidden_units == 256 and cfg.train.time_limit_min == 50

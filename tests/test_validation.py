@@ -64,3 +64,13 @@ def test_episode_sums_split_the_reward_by_head_hit(make_cfg):
     assert set(table["impact"]) == {"head_hit", "no_head_hit"}
     assert "episode_sums" not in v.run(make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))[
         next(iter(cases))]
+
+
+def test_the_validation_report_reruns_a_controllers_falls_at_the_test_rate(capsys):
+    """`python -m safefall.validation DIR --hz 1000`: the same validation falls at the test cases'
+    rate, so a ranking made at the training rate can be checked where the controller is scored."""
+    from conftest import ROOT
+    from safefall.validation import main
+    main([str(ROOT / "controllers" / "forward"), "--falls", "2", "--hz", "1000"])
+    out = capsys.readouterr().out
+    assert out.startswith("forward, 2 validation falls at 1000 Hz; overall head-hit rate: policy")

@@ -8,7 +8,7 @@ agent:
   hidden_units: 128       # 2 x 128: more updates per minute beat width on forward falls
 train:
   updates_per_step: 0.5   # one update per two environment steps
-  time_limit_min: 45
+  time_limit_min: 60      # 875,200-892,000 steps on this machine (deterministic per seed; minutes vary with load)
 env:
   reward:
-    upright: 0.03         # -0.03 (1 - cos tilt) per control step ("U3")
+    upright: 0.1          # -0.1 (1 - cos tilt) per control step ("U10"; 0.03 was "U3")

@@ -47,7 +47,7 @@ env:
     head: 0.2
     actuation: 0.005
     head_height_m: 0.3
-    upright: 0.03
+    upright: 0.1
 direction:
   name: forward
   min_entropy: 0.0
@@ -79,7 +79,7 @@ agent:
   compile: false
 train:
   steps: 3000000
-  time_limit_min: 45.0
+  time_limit_min: 60.0
   init_random_steps: 1000
   steps_per_batch: 10
   updates_per_step: 0.5
