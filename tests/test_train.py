@@ -202,6 +202,12 @@ def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):
     assert make_cfg("preset=fast", "env.reward.upright=0").env.reward.upright == 0
 
 
+def test_the_fast_presets_forward_part_can_be_left_out(make_cfg):
+    """`'~preset_direction'` composes the fast preset as the pre-U10 forward runs used it."""
+    cfg = make_cfg("preset=fast", "~preset_direction")
+    assert cfg.env.reward.upright == 0 and cfg.agent.hidden_units == 256 and cfg.train.time_limit_min == 50
+
+
 @pytest.mark.parametrize("direction", ["forward", "backward"])
 def test_fast_preset_is_the_configuration_that_trained_the_shipped_controller(make_cfg, direction):
     """`python run.py preset=fast direction=D` retrains controllers/D: every setting in its
@@ -245,8 +251,3 @@ def test_multirun_on_the_submitit_local_launcher(tmp_path):
     assert len(results) == 2
     assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
 
-
-def test_the_fast_presets_forward_part_can_be_left_out(make_cfg):
-    """`'~preset_direction'` composes the fast preset as the pre-U10 forward runs used it."""
-    cfg = make_cfg("preset=fast", "~preset_direction")
-    assert cfg.env.reward.upright == 0 and cfg.agent.hidden_units == 256 and cfg.train.time_limit_min == 50
