@@ -250,4 +250,3 @@ def test_multirun_on_the_submitit_local_launcher(tmp_path):
     results = sorted((tmp_path / "sweep").rglob("results.json"))
     assert len(results) == 2
     assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
-
