@@ -161,10 +161,8 @@ def main(argv: list[str] | None = None) -> None:
     if not (folder / "config.yaml").is_file():
         raise SystemExit(f"{folder}: no config.yaml; give a run directory or a shipped controller folder")
     cfg = load_run_config(folder / "config.yaml")
-    if args.falls:
-        cfg = OmegaConf.merge(cfg, {"train": {"validation_falls": args.falls}})
-    if args.hz:
-        cfg = OmegaConf.merge(cfg, {"train": {"validation_hz": args.hz}})
+    overrides = {"validation_falls": args.falls, "validation_hz": args.hz}
+    cfg = OmegaConf.merge(cfg, {"train": {k: v for k, v in overrides.items() if v}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
     falls, hz = validator.falls, validator.validation_rate[0]
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
