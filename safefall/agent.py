@@ -19,6 +19,7 @@ differ, the mapping is written down here:
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -130,3 +131,42 @@ def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:
     nets = [p for n, p in loss.named_parameters() if n != "log_alpha"]
     return torch.optim.Adam([{"params": nets, "lr": float(cfg.lr)},
                              {"params": [loss.log_alpha], "lr": float(cfg.alpha_lr)}], fused=True)
+
+
+class PolicyAverage:
+    """The policy that is validated and shipped: the actor itself, or a Polyak average of its weights.
+
+    Not in the thesis (``agent.policy_average_tau``, 0 = off). Forward falls' validation head-hit
+    rate swings by 0.1-0.2 from one validation to the next, 20,000 updates apart (README, "Forward:
+    what was measured"), more than its sampling error (0.03): the policy iterate itself oscillates.
+    An exponential moving average of the iterates, theta_avg <- (1 - tau) theta_avg + tau theta after
+    every update (as the value target of Table 1 is averaged), smooths that out of the policy that
+    ships, while the collector keeps acting with the actor being trained, so training is unchanged.
+    """
+
+    def __init__(self, actor: nn.Module, tau: float):
+        if not 0.0 <= tau <= 1.0:
+            raise ValueError(f"policy average rate tau={tau!r} must be in [0, 1]")
+        self.tau = float(tau)
+        self.actor = actor
+        self.module = copy.deepcopy(actor).requires_grad_(False) if self.tau > 0 else actor
+        self._pairs = ([(p, a) for p, a in zip(actor.parameters(), self.module.parameters())]
+                       if self.tau > 0 else [])
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """One averaging step; call after every SAC update."""
+        if self._pairs:
+            torch._foreach_lerp_([a for _, a in self._pairs], [p for p, _ in self._pairs], self.tau)
+
+    def state_dict(self) -> dict[str, torch.Tensor] | None:
+        return {k: v.detach().cpu().clone() for k, v in self.module.state_dict().items()} if self.tau > 0 else None
+
+    def load_state_dict(self, state: dict[str, torch.Tensor] | None) -> None:
+        """Restore from a checkpoint; a run resumes with the averaging it was started with."""
+        if (state is None) != (self.tau == 0):
+            raise ValueError("the checkpoint was trained " + ("without" if state is None else "with")
+                             + " a policy average; resume it with agent.policy_average_tau "
+                             + ("=0" if state is None else "> 0") + ", as it was started")
+        if state is not None:
+            self.module.load_state_dict(state)

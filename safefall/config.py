@@ -127,6 +127,7 @@ class AgentConfig:
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/fused_sac.py: same SAC v1, ~1.5x faster)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
+    policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
 
 
 @dataclass
@@ -280,6 +281,8 @@ def validate(cfg: Any) -> None:
     if not 0 <= a.rewrite_lambda <= 1:
         raise ConfigError(f"agent.rewrite_lambda={a.rewrite_lambda!r} must be in [0, 1]")
     positive("agent.rewrite_horizon", a.rewrite_horizon, strict=False)
+    if not 0 <= a.policy_average_tau <= 1:
+        raise ConfigError(f"agent.policy_average_tau={a.policy_average_tau!r} must be in [0, 1] (0 = off)")
     if a.batch_size % 2:
         raise ConfigError(f"agent.batch_size={a.batch_size} must be even (each of the two Q-nets trains on half)")
     if a.batch_size > a.buffer_size:

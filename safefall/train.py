@@ -4,7 +4,9 @@ Reads top-down like TorchRL's sota SAC script: environment, agent, loss, buffer,
 then the loop: collect a batch, write it (the writer rewrites finished episodes), one SAC
 update per environment step, log, and at episode boundaries validate and checkpoint. Every
 ``train.validate_every_steps`` the policy's mean action is scored on validation falls
-(:mod:`safefall.validation`); the best one is the policy that ships. At the end it is evaluated on
+(:mod:`safefall.validation`); the best one is the policy that ships. With
+``agent.policy_average_tau > 0`` that policy is a Polyak average of the actor's weights
+(:class:`safefall.agent.PolicyAverage`), not the actor the collector acts with. At the end it is evaluated on
 the nine test cases at 1 kHz and everything lands in the run directory: ``checkpoints/last.pt``,
 ``policy.pt`` (validation-selected), ``last_policy.pt``, ``config.yaml``, ``results.json``,
 ``curve.json`` and ``figures/learning_curve.png``.
@@ -25,7 +27,7 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt
 from safefall.checkpoint import write_json_atomic
-from safefall.agent import make_loss_module, make_optimizer, make_sac_agent
+from safefall.agent import PolicyAverage, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import fall_ranges
 from safefall.evaluate import evaluate, format_table, policy_controller
 from safefall.plots import learning_curve_figure, save as save_figure
@@ -64,6 +66,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     actor, qvalue, value = make_sac_agent(action_spec, input_scale, cfg.agent, device)
     loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy)
     optimizer = make_optimizer(loss, cfg.agent)
+    average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon)
               if fall and cfg.agent.rewrite else None)
     buffer = make_replay_buffer(cfg.agent.buffer_size, cfg.agent.batch_size, writer)
@@ -77,6 +80,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     if cfg.resume:
         saved = ckpt.load(last)
         _restore(saved, loss, optimizer, buffer, env, state)
+        try:
+            average.load_state_dict(saved.get("policy_average"))
+        except ValueError as e:
+            raise ckpt.CheckpointError(f"{last}: {e}") from None
         print(f"resumed {last} at {state['frames']} environment steps, {state['updates']} updates")
     elif last.exists():
         raise ckpt.CheckpointError(f"{run_dir} already holds a checkpoint ({last}); pass resume=true to continue it "
@@ -116,6 +123,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
             for _ in range(n_updates):
                 out = update(buffer.sample().to(device))
+                average.update()
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0.0) + v
                 n_logged += 1
@@ -136,7 +144,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
                                                       or done):
             state["elapsed_s"] = time.perf_counter() - t_start
-            row = _validate(validator, actor, device, state, window)
+            row = _validate(validator, average.module, device, state, window)
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
@@ -145,7 +153,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
             state["window"] = {k: list(v) for k, v in window.items()}
-            ckpt.save_atomic(_snapshot(loss, optimizer, buffer, env, state), last)
+            ckpt.save_atomic(_snapshot(loss, optimizer, buffer, env, state, average), last)
             last_ckpt = state["frames"]
         if done:
             break
@@ -153,10 +161,11 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     if collector is not None:
         collector.shutdown()
     state["elapsed_s"] = time.perf_counter() - t_start
-    save_policy(run_dir / "last_policy.pt", actor, input_scale, cfg)
+    shipped = average.module  # the actor, or its Polyak average (agent.policy_average_tau)
+    save_policy(run_dir / "last_policy.pt", shipped, input_scale, cfg)
     if state["best_actor"] is not None:  # ship the validation-selected policy (Score.better_than)
-        actor.load_state_dict(state["best_actor"])
-    save_policy(run_dir / "policy.pt", actor, input_scale, cfg)
+        shipped.load_state_dict(state["best_actor"])
+    save_policy(run_dir / "policy.pt", shipped, input_scale, cfg)
     if state["curve"]:
         write_json_atomic(run_dir / "curve.json", {"curve": state["curve"], "selected": state["best"]})
         save_figure(learning_curve_figure([(f"{cfg.direction.name} seed {cfg.seed}", state["curve"])]),
@@ -166,7 +175,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                          "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"],
                                          "selected": state["best"]}}
     if fall and cfg.train.evaluate_at_end:
-        evaluation = evaluate(cfg, policy_controller(actor, device))
+        evaluation = evaluate(cfg, policy_controller(shipped, device))
         evaluation["train"] = results["train"]
         write_json_atomic(run_dir / "results.json", evaluation)
         print(format_table(evaluation))
@@ -177,7 +186,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         recent = list(window["return"])[-10:]
         results["recent_return"] = float(np.mean(recent)) if recent else None
         if not fall:
-            results["eval_return"] = evaluate_gym(env, actor, int(cfg.train.eval_episodes), device)
+            results["eval_return"] = evaluate_gym(env, shipped, int(cfg.train.eval_episodes), device)
             print(f"mean return of the policy's mean action over {cfg.train.eval_episodes} episodes: "
                   f"{results['eval_return']:.1f} (last 10 training episodes: {results['recent_return']:.1f})")
             logger.log({"eval/return": results["eval_return"]}, step=state["frames"])
@@ -287,8 +296,9 @@ def _one_line(m: dict[str, float], state: dict) -> str:
 
 
 # ---- checkpoints ---------------------------------------------------------------------------
-def _snapshot(loss, optimizer, buffer, env, state) -> dict[str, Any]:
+def _snapshot(loss, optimizer, buffer, env, state, average: PolicyAverage) -> dict[str, Any]:
     return {"version": 1, "state": {k: v for k, v in state.items()}, "loss": loss.state_dict(),
+            "policy_average": average.state_dict(),
             "optimizer": optimizer.state_dict(), "replay_buffer": buffer.state_dict(),
             "rng": {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]),
                     "python_version": random.getstate()[0], "python_gauss": random.getstate()[2],

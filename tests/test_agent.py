@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 from torch import nn
 from torchrl.data import Bounded
 
-from safefall.agent import input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
+from safefall.agent import PolicyAverage, input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
 from safefall.config import AgentConfig
 
 
@@ -77,3 +77,32 @@ def test_value_form_of_sac_with_a_polyak_value_target():
     loss, update = make_loss_module(actor, qvalue, value, cfg, 8, 0.0)
     assert loss._version == 1 and loss.delay_value and not loss.delay_qvalue and not loss.delay_actor
     assert update.eps == pytest.approx(1 - 0.01)
+
+
+def _small_actor():
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16))
+    return make_sac_agent(Bounded(-1, 1, shape=(2,)), torch.ones(3), cfg)[0]
+
+
+def test_without_averaging_the_shipped_policy_is_the_actor_itself():
+    actor = _small_actor()
+    average = PolicyAverage(actor, 0.0)
+    assert average.module is actor and average.state_dict() is None
+
+
+def test_the_policy_average_moves_tau_of_the_way_to_the_actor_at_each_update():
+    actor = _small_actor()
+    average = PolicyAverage(actor, 0.25)
+    start = [p.detach().clone() for p in average.module.parameters()]
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(1.0)
+    average.update()
+    for s, a, p in zip(start, average.module.parameters(), actor.parameters()):
+        assert torch.allclose(a, s + 0.25 * (p - s))
+    assert not any(a.requires_grad for a in average.module.parameters())
+
+
+def test_a_policy_average_rate_outside_0_1_is_refused():
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        PolicyAverage(_small_actor(), 1.5)

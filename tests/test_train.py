@@ -73,6 +73,30 @@ def test_the_shipped_policy_is_the_one_best_on_validation_falls(make_cfg, tmp_pa
     assert all(torch.equal(shipped[k], saved[k]) for k in shipped)
 
 
+def test_a_policy_average_is_what_is_validated_and_shipped(make_cfg, tmp_path):
+    """agent.policy_average_tau > 0: policy.pt holds the Polyak average, not the actor that collected."""
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "agent.policy_average_tau=0.01")), run)
+    saved = load(run / "checkpoints" / "last.pt")
+    average, last = saved["policy_average"], load(run / "last_policy.pt")["actor"]
+    assert all(torch.equal(average[k], last[k]) for k in average)
+    trained = saved["loss"]["actor_net.0.0.weight"]  # the actor the collector acted with
+    assert not torch.equal(average["module.0.module.0.0.weight"], trained)
+    best = saved["state"]["best_actor"]
+    shipped = load(run / "policy.pt")["actor"]
+    assert all(torch.equal(shipped[k], best[k]) for k in shipped)
+
+
+def test_resuming_with_another_policy_averaging_is_a_clear_error(make_cfg, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=150")), run)
+    with pytest.raises(CheckpointError, match="without a policy average"):
+        train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "resume=true",
+                              "agent.policy_average_tau=0.01")), run)
+
+
 def test_the_fused_loss_trains_checkpoints_and_resumes(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()
@@ -156,6 +180,7 @@ def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
     ("agent.buffer_size=-1", "agent.buffer_size"),
     ("agent.batch_size=0", "agent.batch_size"),
     ("agent.rewrite_lambda=2", "agent.rewrite_lambda"),
+    ("agent.policy_average_tau=-0.1", "agent.policy_average_tau"),
     ("train.steps=0", "train.steps"),
     ("wandb.mode=cloud", "wandb.mode"),
 ])
