@@ -14,7 +14,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from safefall.falls import DIRECTIONS, FallRanges
+from safefall.falls import DIRECTIONS, FallRanges, FallSampler
 from safefall.model import PhysicsOptions
 from safefall.reward import RewardWeights
 from safefall.rubric import RubricConfig
@@ -47,6 +47,9 @@ class FallsConfig:
     jitter: float = 0.01  # uniform noise on every initial position/velocity of training falls
     pelvis_height_m: float = 0.87  # pelvis height is this times cos(0.75 * tilt) (reference-facts)
     arms_back_fraction: float = 0.0  # training only: share of falls with both arms in the back half of shoulder2 (not in 4.1.2)
+    strength_diagonal_fraction: float = 0.0  # share of training/validation falls with tilt, speed, angular speed at one quantile (not in 4.1.2)
+    named_arms_fraction: float = 0.0  # share of training/validation falls with the arms near T0's, T_AS's or T_AB's pose (not in 4.1.2)
+    named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
 
 
 @dataclass
@@ -243,6 +246,14 @@ def fall_ranges(cfg: FallsConfig | DictConfig) -> FallRanges:
                       mass_kg=tuple(cfg.mass_kg), jitter=float(cfg.jitter))
 
 
+def fall_sampler(direction: str, cfg: FallsConfig | DictConfig) -> FallSampler:
+    """The training distribution of ``direction`` with every deviation ``env.falls`` switches on;
+    validation falls draw from the same one (safefall.validation)."""
+    return FallSampler(direction, fall_ranges(cfg), float(cfg.arms_back_fraction),
+                       float(cfg.strength_diagonal_fraction), float(cfg.named_arms_fraction),
+                       float(cfg.named_arms_jitter_deg))
+
+
 def reward_weights(cfg: RewardConfig | DictConfig) -> RewardWeights:
     """The env's weights from the config group: the two dataclasses name the same fields."""
     return RewardWeights(**{f.name: float(getattr(cfg, f.name)) for f in fields(RewardWeights)})
@@ -352,5 +363,7 @@ def validate(cfg: Any) -> None:
     positive("env.falls.direction_halfwidth_deg", e.falls.direction_halfwidth_deg, strict=False)
     positive("env.falls.jitter", e.falls.jitter, strict=False)
     positive("env.falls.pelvis_height_m", e.falls.pelvis_height_m)
-    if not 0.0 <= e.falls.arms_back_fraction <= 1.0:
-        raise ConfigError(f"env.falls.arms_back_fraction={e.falls.arms_back_fraction} must be in [0, 1]")
+    for key in ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction"):
+        if not 0.0 <= e.falls[key] <= 1.0:
+            raise ConfigError(f"env.falls.{key}={e.falls[key]} must be in [0, 1]")
+    positive("env.falls.named_arms_jitter_deg", e.falls.named_arms_jitter_deg, strict=False)

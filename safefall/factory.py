@@ -58,12 +58,17 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
     return env
 
 
+#: ``env.falls`` keys that change only which training falls are drawn, not the env (the probe ignores them).
+TRAINING_ONLY_FALL_KEYS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction",
+                           "named_arms_jitter_deg")
+
+
 def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) -> torch.Tensor:
     """Max |input| of the fall env's observation under random actions (Appendix A), cached."""
     plain = OmegaConf.to_container(env_cfg, resolve=True) if OmegaConf.is_config(env_cfg) else dict(env_cfg)
     plain = {k: v for k, v in plain.items() if k not in ("num_envs", "input_noise")}
-    # the probe draws uniform falls, so the training-only arm-pose mix does not change its result
-    plain["falls"] = {k: v for k, v in plain["falls"].items() if k != "arms_back_fraction"}
+    # the probe draws uniform falls, so the training distribution's deviations do not change its result
+    plain["falls"] = {k: v for k, v in plain["falls"].items() if k not in TRAINING_ONLY_FALL_KEYS}
     parts = {"kind": "fall", "env": plain, "seed": seed}
 
     def measure() -> torch.Tensor:

@@ -153,19 +153,39 @@ class FallSampler:
     The total mass (item 4) is the middle of its range here: it is drawn at reset by the
     ``MassRandomisation`` transform, so that it is one switch to turn off and tested on its own.
 
-    ``arms_back_fraction`` is safefall's one deviation from the uniform 4.1.2 distribution, off
-    (0) by default: that fraction of falls draws both shoulder2 angles from the backward half of
-    their range (arms pointing behind the body, where T_AS and T_AB sit), the falls a forward
-    controller still hits its head in. Validation falls and test cases never use it.
+    Three deviations from the uniform 4.1.2 distribution, each off (0) by default and drawn only
+    when on, so the default keeps every seed's sequence of falls:
+
+    * ``arms_back_fraction``: that share of falls draws both shoulder2 angles from the backward
+      half of their range (arms pointing behind the body, where T_AS and T_AB sit).
+    * ``strength_diagonal_fraction``: that share of falls draws one quantile u ~ U(0, 1) and puts
+      tilt, speed and angular speed all at u of their ranges: a fall's *strength*, as T_F- / T_F+
+      (4.2) and the generalisation sweep vary the three together. Uniform draws reach T_F+'s corner
+      (all three in their top tenth) once in a thousand falls.
+    * ``named_arms_fraction``: that share of falls starts the upper body near one of the named
+      poses (``mid``, ``side``, ``back``: T0's, T_AS's and T_AB's arms, one of the three at random),
+      every co-contracted joint moved by U(-j, j) degrees, j = ``named_arms_jitter_deg``, within
+      its range. Uniform draws over nine joints almost never come near a named pose.
     """
 
-    def __init__(self, direction: str, ranges: FallRanges = FallRanges(), arms_back_fraction: float = 0.0):
-        if not 0.0 <= arms_back_fraction <= 1.0:
-            raise ValueError(f"arms_back_fraction must be in [0, 1], got {arms_back_fraction}")
+    def __init__(self, direction: str, ranges: FallRanges = FallRanges(), arms_back_fraction: float = 0.0,
+                 strength_diagonal_fraction: float = 0.0, named_arms_fraction: float = 0.0,
+                 named_arms_jitter_deg: float = 10.0):
+        for name, value in (("arms_back_fraction", arms_back_fraction),
+                            ("strength_diagonal_fraction", strength_diagonal_fraction),
+                            ("named_arms_fraction", named_arms_fraction)):
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if named_arms_jitter_deg < 0:
+            raise ValueError(f"named_arms_jitter_deg must be >= 0, got {named_arms_jitter_deg}")
         self.direction = direction
         self.axis_deg = direction_axis(direction)
         self.ranges = ranges
         self.arms_back_fraction = float(arms_back_fraction)
+        self.strength_diagonal_fraction = float(strength_diagonal_fraction)
+        self.named_arms_fraction = float(named_arms_fraction)
+        self.named_arms_jitter_deg = float(named_arms_jitter_deg)
+        self._named_poses = [arm_pose(p) for p in ARM_POSES]
         self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
         self._back_ranges = {j: (min(mid, back), max(mid, back)) for j, (mid, back) in shoulder_back_halves().items()}
 
@@ -177,12 +197,23 @@ class FallSampler:
             # draw only when enabled, so that the default keeps every seed's sequence of falls
             if self.arms_back_fraction > 0.0 and rng.random() < self.arms_back_fraction:
                 arms.update({j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._back_ranges.items()})
+            direction = float(self.axis_deg + rng.uniform(-r.direction_halfwidth_deg, r.direction_halfwidth_deg))
+            strength = [float(rng.uniform(*rng_range)) for rng_range in (r.tilt_deg, r.velocity_mps,
+                                                                         r.angular_velocity_radps)]
+            if self.strength_diagonal_fraction > 0.0 and rng.random() < self.strength_diagonal_fraction:
+                u = float(rng.random())
+                strength = [lo + u * (hi - lo) for lo, hi in (r.tilt_deg, r.velocity_mps, r.angular_velocity_radps)]
+            if self.named_arms_fraction > 0.0 and rng.random() < self.named_arms_fraction:
+                pose = self._named_poses[int(rng.integers(len(self._named_poses)))]
+                j = self.named_arms_jitter_deg
+                arms = {name: float(np.clip(pose[name] + rng.uniform(-j, j), lo, hi))
+                        for name, (lo, hi) in self._arm_ranges.items()}
             out.append(FallSpec(
                 name=f"{self.direction}_train",
-                direction_deg=float(self.axis_deg + rng.uniform(-r.direction_halfwidth_deg, r.direction_halfwidth_deg)),
-                tilt_deg=float(rng.uniform(*r.tilt_deg)),
-                velocity_mps=float(rng.uniform(*r.velocity_mps)),
-                angular_velocity_radps=float(rng.uniform(*r.angular_velocity_radps)),
+                direction_deg=direction,
+                tilt_deg=strength[0],
+                velocity_mps=strength[1],
+                angular_velocity_radps=strength[2],
                 mass_kg=0.5 * (r.mass_kg[0] + r.mass_kg[1]),
                 arms=arms,
                 jitter=r.jitter,

@@ -28,13 +28,12 @@ from tensordict import TensorDictBase
 from safefall import checkpoint as ckpt
 from safefall.checkpoint import write_json_atomic
 from safefall.agent import PolicyAverage, make_loss_module, make_optimizer, make_sac_agent
-from safefall.config import fall_ranges
+from safefall.config import fall_sampler
 from safefall.evaluate import evaluate, format_table, policy_controller
 from safefall.plots import learning_curve_figure, save as save_figure
 from safefall.validation import Score, Validator
 from safefall.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
                               make_gym_environment)
-from safefall.falls import FallSampler
 from safefall.logger import Logger, Progress
 from safefall.plots import evaluation_figures
 from safefall.replay import RewardRewritingWriter, make_replay_buffer
@@ -54,7 +53,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     # ---- environment and agent ------------------------------------------------------------
     if fall:
-        sampler = FallSampler(cfg.direction.name, fall_ranges(cfg.env.falls), cfg.env.falls.arms_back_fraction)
+        sampler = fall_sampler(cfg.direction.name, cfg.env.falls)
         env = make_environment(cfg.env, sampler, episode_sums=True, seed=cfg.seed)
         input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)

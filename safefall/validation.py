@@ -23,17 +23,18 @@ from typing import Any
 
 import numpy as np
 
-from safefall.config import fall_ranges, load_run_config
+from safefall.config import fall_ranges, fall_sampler, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
 from safefall.falls import FallSampler, FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
 def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
     """``count`` training-distribution falls of ``direction`` (mass drawn from its range, as
-    ``MassRandomisation`` does in training), reproducible from ``seed`` alone."""
+    ``MassRandomisation`` does in training), reproducible from ``seed`` alone; with every
+    deviation from 4.1.2 the run's ``env.falls`` switches on (``config.fall_sampler``)."""
     ranges = fall_ranges(ranges_cfg)
     rng = np.random.default_rng(seed)
-    falls = FallSampler(direction, ranges).sample(rng, count)
+    falls = fall_sampler(direction, ranges_cfg).sample(rng, count)
     return [replace(f, name=f"V{i:03d}", mass_kg=float(rng.uniform(*ranges.mass_kg))) for i, f in enumerate(falls)]
 
 

@@ -1,6 +1,8 @@
 """Validation falls: drawn from the training distribution with their own seed; what selects the
 shipped checkpoint (section 4.1.2 ranges, issue 5)."""
 
+import pytest
+
 from safefall.config import FallsConfig
 from safefall.validation import Score, validation_falls
 
@@ -23,10 +25,15 @@ def test_validation_falls_cover_the_training_ranges_mass_included():
     assert all(f.jitter == r.jitter for f in falls)  # the training falls' jitter too
 
 
-def test_validation_falls_stay_uniform_when_training_oversamples_arms_back():
-    """Checkpoints are chosen on the thesis's distribution (4.1.2), whatever the training mix."""
-    assert validation_falls("forward", FallsConfig(arms_back_fraction=1.0), 16, seed=7) == \
-        validation_falls("forward", FallsConfig(), 16, seed=7)
+def test_validation_falls_come_from_the_training_distribution_with_its_deviations():
+    """Checkpoints are chosen on the distribution the policy trains on (issue 5), mixes included."""
+    mixed = FallsConfig(strength_diagonal_fraction=1.0, named_arms_fraction=1.0)
+    falls = validation_falls("forward", mixed, 16, seed=7)
+    assert falls != validation_falls("forward", FallsConfig(), 16, seed=7)
+    r = FallsConfig()
+    for f in falls:  # every fall on the strength diagonal: tilt and speed at one quantile
+        u = (f.tilt_deg - r.tilt_deg[0]) / (r.tilt_deg[1] - r.tilt_deg[0])
+        assert (f.velocity_mps - r.velocity_mps[0]) / (r.velocity_mps[1] - r.velocity_mps[0]) == pytest.approx(u)
 
 
 def test_fewer_validation_head_hits_win_then_slower_head_impacts():
