@@ -118,6 +118,21 @@ def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
     return rows
 
 
+def near_case_falls(cases: list[FallSpec], copies: int, jitter: float) -> list[FallSpec]:
+    """``copies`` of every test case with the training falls' uniform jitter on every initial
+    position and velocity (4.1.2; reference-facts), named ``CASE#k``. A case's head hit is one
+    outcome of one fall; the share of hits among its jittered copies says whether that outcome is
+    the controller's or the coin's."""
+    if copies < 1:
+        raise ValueError(f"copies must be >= 1, got {copies}")
+    return [replace(c, name=f"{c.name}#{k}", jitter=jitter) for c in cases for k in range(copies)]
+
+
+def head_hits_near_cases(cases: list[FallSpec], results: dict[str, dict[str, Any]], copies: int) -> dict[str, float]:
+    """Share of each case's jittered copies (``near_case_falls``) that hit the head."""
+    return {c.name: float(np.mean([results[f"{c.name}#{k}"]["head_hit"] for k in range(copies)])) for c in cases}
+
+
 def sums_by_head_hit(cases: dict[str, dict[str, Any]]) -> dict[str, dict[str, float | None]]:
     """Mean ``episode_sums`` (from ``run_falls(..., sums=True)``) over the falls that hit the head
     and those that do not: how much of a head hit the reward terms see, and how the fall ends."""
@@ -153,6 +168,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--hz", type=float, default=None,
                         help="control rate of the falls (default: the run's validation rate); 1000 is the "
                              "test cases' rate, to see whether the rate changes the ranking")
+    parser.add_argument("--near-cases", type=int, default=0, metavar="N",
+                        help="instead: run N jittered copies of each test case (the training jitter) at the test "
+                             "rate (or --hz) and print each case's share of head hits")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -165,6 +183,9 @@ def main(argv: list[str] | None = None) -> None:
     overrides = {"validation_falls": args.falls, "validation_hz": args.hz}
     cfg = OmegaConf.merge(cfg, {"train": {k: v for k, v in overrides.items() if v}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
+    if args.near_cases:
+        _near_cases(cfg, folder, validator, args)
+        return
     falls, hz = validator.falls, validator.validation_rate[0]
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     hits = {}
@@ -186,6 +207,34 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
                                                "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
+
+
+def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
+    """``--near-cases N``: each test case's head-hit share over N jittered copies, policy and locked."""
+    import json
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
+    hz, substeps = validator.test_rate
+    if args.hz:
+        hz, substeps = float(args.hz), max(1, int(round(cfg.env.control_hz * cfg.env.substeps / args.hz)))
+    locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
+    table = {}
+    for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
+        results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
+        table[name] = head_hits_near_cases(validator.cases, results, args.near_cases)
+    print(f"{cfg.direction.name}: head-hit share over {args.near_cases} jittered copies of each test case "
+          f"(jitter {cfg.env.falls.jitter:g}) at {hz:g} Hz")
+    print("case    " + "  ".join(f"{n:>8s}" for n in table))
+    for case in validator.cases:
+        print(f"{case.name:6s}  " + "  ".join(f"{table[n][case.name]:8.2f}" for n in table))
+    print("sum     " + "  ".join(f"{sum(t.values()):8.2f}" for t in table.values()) + "   (expected head hits of 9)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "copies": args.near_cases,
+                                               "jitter": float(cfg.env.falls.jitter), "control_hz": hz,
+                                               "head_hit_share": table}, indent=1))
 
 
 if __name__ == "__main__":

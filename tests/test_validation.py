@@ -81,3 +81,30 @@ def test_the_validation_report_reruns_a_controllers_falls_at_the_test_rate(capsy
     main([str(ROOT / "controllers" / "forward"), "--falls", "2", "--hz", "1000"])
     out = capsys.readouterr().out
     assert out.startswith("forward, 2 validation falls at 1000 Hz; overall head-hit rate: policy")
+
+
+def test_near_case_falls_are_jittered_copies_of_each_test_case():
+    from safefall.falls import test_cases
+    from safefall.validation import near_case_falls
+    cases = test_cases("forward")
+    falls = near_case_falls(cases, 3, 0.01)
+    assert [f.name for f in falls[:4]] == ["T0#0", "T0#1", "T0#2", "T_M-#0"] and len(falls) == 27
+    assert all(f.jitter == 0.01 and f.tilt_deg == cases[i // 3].tilt_deg for i, f in enumerate(falls))
+    with pytest.raises(ValueError, match="copies"):
+        near_case_falls(cases, 0, 0.01)
+
+
+def test_the_near_case_report_gives_each_case_its_share_of_head_hits(capsys, tmp_path):
+    """`python -m safefall.validation DIR --near-cases N`: is a case's one outcome the controller's
+    or the coin's? Locked joints hit the head in every forward case and in every copy of it."""
+    import json
+    from conftest import ROOT
+    from safefall.validation import main
+    main([str(ROOT / "controllers" / "forward"), "--near-cases", "2", "--hz", "100",
+          "--json", str(tmp_path / "near.json")])
+    out = capsys.readouterr().out
+    assert out.startswith("forward: head-hit share over 2 jittered copies of each test case")
+    table = json.loads((tmp_path / "near.json").read_text())["head_hit_share"]
+    assert set(table["locked"]) == {"T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB"}
+    assert all(v == 1.0 for v in table["locked"].values())
+    assert all(0.0 <= v <= 1.0 for v in table["policy"].values())
