@@ -77,6 +77,7 @@ agent:
   input_scaled_init: true
   loss: fused
   compile: false
+  policy_average_tau: 5.0e-05
 train:
   steps: 3000000
   time_limit_min: 60.0
