@@ -148,7 +148,6 @@ class PolicyAverage:
         if not 0.0 <= tau <= 1.0:
             raise ValueError(f"policy average rate tau={tau!r} must be in [0, 1]")
         self.tau = float(tau)
-        self.actor = actor
         self.module = copy.deepcopy(actor).requires_grad_(False) if self.tau > 0 else actor
         self._pairs = ([(p, a) for p, a in zip(actor.parameters(), self.module.parameters())]
                        if self.tau > 0 else [])

@@ -58,7 +58,8 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
     return env
 
 
-#: ``env.falls`` keys that change only which training falls are drawn, not the env (the probe ignores them).
+#: ``env.falls`` keys that change only which training and validation falls are drawn, not the env
+#: (the probe ignores them).
 TRAINING_ONLY_FALL_KEYS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction",
                            "named_arms_jitter_deg")
 

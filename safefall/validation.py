@@ -25,7 +25,7 @@ import numpy as np
 
 from safefall.config import fall_ranges, fall_sampler, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
-from safefall.falls import FallSampler, FallSpec, arm_pose, shoulder_back_halves, test_cases
+from safefall.falls import FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
 def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
@@ -36,6 +36,14 @@ def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> 
     rng = np.random.default_rng(seed)
     falls = fall_sampler(direction, ranges_cfg).sample(rng, count)
     return [replace(f, name=f"V{i:03d}", mass_kg=float(rng.uniform(*ranges.mass_kg))) for i, f in enumerate(falls)]
+
+
+def control_rate(env_cfg: Any, hz: float | None) -> tuple[float, int]:
+    """(control rate, physics substeps) for falls run at ``hz``, keeping the training physics
+    timestep's ratio; ``None`` is the training rate itself."""
+    if not hz:
+        return float(env_cfg.control_hz), int(env_cfg.substeps)
+    return float(hz), max(1, int(round(env_cfg.control_hz * env_cfg.substeps / hz)))
 
 
 @dataclass(frozen=True)
@@ -64,8 +72,7 @@ class Validator:
                                       int(cfg.train.validation_seed))
         self.cases = test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
         hz = cfg.train.validation_hz
-        self.validation_rate = (float(hz or cfg.env.control_hz), int(cfg.env.substeps) if not hz else
-                                max(1, int(round(cfg.env.control_hz * cfg.env.substeps / hz))))
+        self.validation_rate = control_rate(cfg.env, hz)
         self.test_rate = (float(cfg.task.control_hz), int(cfg.task.substeps))
         self.seed = int(cfg.train.validation_seed)
 
@@ -217,9 +224,7 @@ def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
     from omegaconf import OmegaConf
 
     falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
-    hz, substeps = validator.test_rate
-    if args.hz:
-        hz, substeps = float(args.hz), max(1, int(round(cfg.env.control_hz * cfg.env.substeps / args.hz)))
+    hz, substeps = control_rate(cfg.env, args.hz) if args.hz else validator.test_rate
     locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     table = {}
     for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
