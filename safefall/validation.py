@@ -32,9 +32,10 @@ def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> 
     """``count`` training-distribution falls of ``direction`` (mass drawn from its range, as
     ``MassRandomisation`` does in training), reproducible from ``seed`` alone; with every
     deviation from 4.1.2 the run's ``env.falls`` switches on (``config.fall_sampler``)."""
-    ranges = fall_ranges(ranges_cfg)
+    sampler = fall_sampler(direction, ranges_cfg)
+    ranges = sampler.ranges
     rng = np.random.default_rng(seed)
-    falls = fall_sampler(direction, ranges_cfg).sample(rng, count)
+    falls = sampler.sample(rng, count)
     return [replace(f, name=f"V{i:03d}", mass_kg=float(rng.uniform(*ranges.mass_kg))) for i, f in enumerate(falls)]
 
 
@@ -194,10 +195,9 @@ def main(argv: list[str] | None = None) -> None:
         _near_cases(cfg, folder, validator, args)
         return
     falls, hz = validator.falls, validator.validation_rate[0]
-    locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     hits = {}
     terms = {}
-    for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
+    for name, controller in _policy_and_locked(cfg, folder):
         results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
         if args.terms:
@@ -216,18 +216,23 @@ def main(argv: list[str] | None = None) -> None:
                                                "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
 
 
+def _policy_and_locked(cfg: Any, folder: Any) -> list[tuple[str, Controller]]:
+    """The report's two columns: the trained policy in ``folder`` and the locked baseline."""
+    from omegaconf import OmegaConf
+
+    return [("policy", load_policy(folder)),
+            ("locked", make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))]
+
+
 def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
     """``--near-cases N``: each test case's head-hit share over N jittered copies, policy and locked."""
     import json
     from pathlib import Path
 
-    from omegaconf import OmegaConf
-
     falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
     hz, substeps = control_rate(cfg.env, args.hz) if args.hz else validator.test_rate
-    locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
     table = {}
-    for name, controller in (("policy", load_policy(folder)), ("locked", locked)):
+    for name, controller in _policy_and_locked(cfg, folder):
         results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
         table[name] = head_hits_near_cases(validator.cases, results, args.near_cases)
     print(f"{cfg.direction.name}: head-hit share over {args.near_cases} jittered copies of each test case "
