@@ -52,6 +52,10 @@ class FallsConfig:
     named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
 
 
+MIX_FRACTIONS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction")
+"""The ``FallsConfig`` shares of training falls drawn off 4.1.2's uniform ranges (all 0 by default)."""
+
+
 @dataclass
 class RewardConfig:
     impact: float = 3e-6  # c1 (Eq. 4.4)
@@ -363,7 +367,7 @@ def validate(cfg: Any) -> None:
     positive("env.falls.direction_halfwidth_deg", e.falls.direction_halfwidth_deg, strict=False)
     positive("env.falls.jitter", e.falls.jitter, strict=False)
     positive("env.falls.pelvis_height_m", e.falls.pelvis_height_m)
-    for key in ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction"):
+    for key in MIX_FRACTIONS:
         if not 0.0 <= e.falls[key] <= 1.0:
             raise ConfigError(f"env.falls.{key}={e.falls[key]} must be in [0, 1]")
     positive("env.falls.named_arms_jitter_deg", e.falls.named_arms_jitter_deg, strict=False)

@@ -10,7 +10,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import GymEnv
 
-from safefall.config import fall_ranges, physics_options, reward_weights
+from safefall.config import MIX_FRACTIONS, fall_ranges, physics_options, reward_weights
 from safefall.env import FallEnv, policy_observation_keys
 from safefall.falls import FallSampler, FallSource
 from safefall.probe import cached_input_scale, probe_input_scale
@@ -60,8 +60,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
 
 #: ``env.falls`` keys that change only which training and validation falls are drawn, not the env
 #: (the probe ignores them).
-TRAINING_ONLY_FALL_KEYS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction",
-                           "named_arms_jitter_deg")
+TRAINING_ONLY_FALL_KEYS = (*MIX_FRACTIONS, "named_arms_jitter_deg")
 
 
 def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) -> torch.Tensor:

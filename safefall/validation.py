@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from safefall.config import fall_ranges, fall_sampler, load_run_config
+from safefall.config import MIX_FRACTIONS, fall_ranges, fall_sampler, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
 from safefall.falls import FallSpec, arm_pose, shoulder_back_halves, test_cases
 
@@ -179,6 +179,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--near-cases", type=int, default=0, metavar="N",
                         help="instead: run N jittered copies of each test case (the training jitter) at the test "
                              "rate (or --hz) and print each case's share of head hits")
+    parser.add_argument("--uniform", action="store_true",
+                        help="draw the validation falls from 4.1.2's uniform ranges, the run's fall mixes "
+                             "(env.falls.*_fraction) off: rates comparable across runs trained on other mixes")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -190,6 +193,8 @@ def main(argv: list[str] | None = None) -> None:
     cfg = load_run_config(folder / "config.yaml")
     overrides = {"validation_falls": args.falls, "validation_hz": args.hz}
     cfg = OmegaConf.merge(cfg, {"train": {k: v for k, v in overrides.items() if v}})
+    if args.uniform:
+        cfg = OmegaConf.merge(cfg, {"env": {"falls": {k: 0.0 for k in MIX_FRACTIONS}}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
     if args.near_cases:
         _near_cases(cfg, folder, validator, args)

@@ -108,3 +108,29 @@ def test_the_near_case_report_gives_each_case_its_share_of_head_hits(capsys, tmp
     assert set(table["locked"]) == {"T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB"}
     assert all(v == 1.0 for v in table["locked"].values())
     assert all(0.0 <= v <= 1.0 for v in table["policy"].values())
+
+
+def test_the_validation_report_can_score_a_mixed_run_on_the_uniform_falls(capsys, tmp_path):
+    """`--uniform`: a run trained and validated on fall mixes is scored on 4.1.2's uniform falls,
+    the same falls a run without the mixes validates on, so the two rates compare."""
+    import json
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from conftest import ROOT
+    from safefall.config import MIX_FRACTIONS
+    from safefall.validation import main
+    reports = {}
+    for name, share in (("uniform", 0.0), ("mixed", 1.0)):
+        folder = tmp_path / name
+        folder.mkdir()
+        shutil.copy(ROOT / "controllers" / "forward" / "policy.pt", folder)
+        cfg = OmegaConf.load(ROOT / "controllers" / "forward" / "config.yaml")
+        for key in MIX_FRACTIONS:
+            cfg.env.falls[key] = share
+        OmegaConf.save(cfg, folder / "config.yaml")
+        main([str(folder), "--falls", "2", "--uniform", "--json", str(tmp_path / f"{name}.json")])
+        reports[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    assert reports["mixed"] == reports["uniform"]
+    assert "validation falls" in capsys.readouterr().out
