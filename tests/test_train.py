@@ -220,7 +220,18 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
     fast, thesis = make_cfg("preset=fast"), make_cfg()
     assert fast.env.reward.upright > 0 and thesis.env.reward.upright == 0
     fast.env.reward.upright = 0.0
-    assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
+    assert fast.env.reward == thesis.env.reward
+
+
+def test_fast_preset_changes_the_forward_falls_only_by_their_mixes(make_cfg):
+    """4.1.2's ranges stay; a share of the falls is drawn on the strength diagonal and near the
+    test cases' arm poses (not in the thesis)."""
+    from safefall.config import MIX_FRACTIONS
+    fast, thesis = make_cfg("preset=fast"), make_cfg()
+    assert fast.env.falls.strength_diagonal_fraction > 0 and fast.env.falls.named_arms_fraction > 0
+    for key in MIX_FRACTIONS:
+        fast.env.falls[key] = thesis.env.falls[key]
+    assert fast.env.falls == thesis.env.falls
 
 
 def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):

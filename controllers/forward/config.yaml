@@ -41,6 +41,9 @@ env:
     jitter: 0.01
     pelvis_height_m: 0.87
     arms_back_fraction: 0.0
+    strength_diagonal_fraction: 0.5
+    named_arms_fraction: 0.5
+    named_arms_jitter_deg: 10.0
   reward:
     impact: 3.0e-06
     energy: 2.0
@@ -101,7 +104,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 0
+seed: 1
 device: cpu
 threads: 1
 resume: false
