@@ -46,14 +46,14 @@ class FallsConfig:
     mass_kg: list[float] = field(default_factory=lambda: [70.0, 90.0])  # total mass range (T_M-/T_M+ ends)
     jitter: float = 0.01  # uniform noise on every initial position/velocity of training falls
     pelvis_height_m: float = 0.87  # pelvis height is this times cos(0.75 * tilt) (reference-facts)
-    arms_back_fraction: float = 0.0  # training only: share of falls with both arms in the back half of shoulder2 (not in 4.1.2)
+    arms_back_fraction: float = 0.0  # share of training/validation falls with both arms in the back half of shoulder2 (not in 4.1.2)
     strength_diagonal_fraction: float = 0.0  # share of training/validation falls with tilt, speed, angular speed at one quantile (not in 4.1.2)
     named_arms_fraction: float = 0.0  # share of training/validation falls with the arms near T0's, T_AS's or T_AB's pose (not in 4.1.2)
     named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
 
 
 MIX_FRACTIONS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction")
-"""The ``FallsConfig`` shares of training falls drawn off 4.1.2's uniform ranges (all 0 by default)."""
+"""The ``FallsConfig`` shares of training and validation falls drawn off 4.1.2's uniform ranges (all 0 by default)."""
 
 
 @dataclass
