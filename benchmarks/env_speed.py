@@ -22,7 +22,7 @@ from torchrl.envs.utils import step_mdp
 
 from safefall.env import FallEnv
 from safefall.falls import FixedFalls, test_cases
-from safefall.transforms import ActionLowPass, MassRandomisation, ObservationAssembly
+from safefall.transforms import ActionLowPass, ObservationAssembly
 
 
 def time_env(env, steps: int) -> float:
@@ -63,7 +63,7 @@ def main() -> None:
         for hz, sub in ((100.0, 2), (1000.0, 1)):
             bare = FallEnv(FixedFalls([t0]), n, control_hz=hz, substeps=sub, seed=0)
             train = TransformedEnv(FallEnv(FixedFalls([t0]), n, control_hz=hz, substeps=sub, seed=0),
-                                   Compose(MassRandomisation(), ActionLowPass(30.0, hz), ObservationAssembly()))
+                                   Compose(ActionLowPass(30.0, hz), ObservationAssembly()))
             raw = min(time_raw(bare, args.steps) for _ in range(args.repeats))
             raw_rate = n * args.steps * sub / raw
             for name, env in (("bare", bare), ("transformed", train)):

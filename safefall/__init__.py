@@ -7,3 +7,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from safefall import _compat  # noqa: E402,F401  (dependency work-arounds, applied once)
+
+from safefall.api import make_env  # noqa: E402
+
+__all__ = ["make_env"]

@@ -14,8 +14,9 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from safefall.falls import DIRECTIONS, FallRanges, FallSampler
-from safefall.model import PhysicsOptions
+from safefall.actuation import MotorConfig
+from safefall.falls import DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
+from safefall.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.reward import RewardWeights
 from safefall.rubric import RubricConfig
 
@@ -29,44 +30,6 @@ class ConfigError(ValueError):
 
 
 @dataclass
-class PhysicsConfig:
-    solver_iterations: int = 50  # Newton iterations per step (reference-facts)
-    contact_solref: list[float] = field(default_factory=lambda: [0.015, 1.0])  # MuJoCo solref (timeconst, dampratio)
-    contact_solimp: list[float] = field(default_factory=lambda: [0.9, 0.99, 0.003, 0.5, 2.0])  # MuJoCo solimp
-    cocontraction_stiffness: float = 75.0  # upper-body co-contraction, Nm/rad (Table 4.1; Lee & Ashton-Miller)
-    cocontraction_damping: float = 2.5  # upper-body co-contraction, Nms/rad
-
-
-@dataclass
-class FallsConfig:
-    direction_halfwidth_deg: float = 15.0  # fall direction = axis +- this (4.1.2, item 1)
-    tilt_deg: list[float] = field(default_factory=lambda: [5.0, 15.0])  # initial rotation toward the ground
-    velocity_mps: list[float] = field(default_factory=lambda: [0.3, 0.5])  # initial speed along the fall direction
-    angular_velocity_radps: list[float] = field(default_factory=lambda: [0.6, 1.0])  # rotation toward the fall
-    mass_kg: list[float] = field(default_factory=lambda: [70.0, 90.0])  # total mass range (T_M-/T_M+ ends)
-    jitter: float = 0.01  # uniform noise on every initial position/velocity of training falls
-    pelvis_height_m: float = 0.87  # pelvis height is this times cos(0.75 * tilt) (reference-facts)
-    arms_back_fraction: float = 0.0  # share of training/validation falls with both arms in the back half of shoulder2 (not in 4.1.2)
-    strength_diagonal_fraction: float = 0.0  # share of training/validation falls with tilt, speed, angular speed at one quantile (not in 4.1.2)
-    named_arms_fraction: float = 0.0  # share of training/validation falls with the arms near T0's, T_AS's or T_AB's pose (not in 4.1.2)
-    named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
-
-
-MIX_FRACTIONS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction")
-"""The ``FallsConfig`` shares of training and validation falls drawn off 4.1.2's uniform ranges (all 0 by default)."""
-
-
-@dataclass
-class RewardConfig:
-    impact: float = 3e-6  # c1 (Eq. 4.4)
-    energy: float = 2.0  # c2 (Eq. 4.5)
-    head: float = 0.2  # c3 (Eq. 4.6)
-    actuation: float = 5e-3  # c4 (Eq. 4.7)
-    head_height_m: float = 0.3  # c_h (Eq. 4.6)
-    upright: float = 0.0  # c_u, torso-tilt cost per step, -c_u (1 - cos tilt); not in the thesis, 0 = off
-
-
-@dataclass
 class EnvConfig:
     kind: str = "fall"  # the safe-fall env (env=fall); env=gym selects GymEnvConfig
     num_envs: int = 1  # N falls stepped together
@@ -74,15 +37,18 @@ class EnvConfig:
     substeps: int = 2  # physics steps per control step: timestep = 1 / (control_hz * substeps) = 5 ms
     episode_s: float = 2.0  # episode length (200 steps at 100 Hz)
     lowpass_cutoff_hz: float = 30.0  # action filter cut-off (4.1.2); the thesis's code used 4.8 Hz
-    randomise_mass: bool = True  # MassRandomisation at reset in training (test cases fix their mass)
+    randomise_mass: bool = True  # training and validation falls draw their mass from env.falls.mass_kg (test cases fix theirs)
     input_noise: float = 0.0  # Appendix A noise, fraction of each input's max |value| (0.02 there); 0 = off
     probe_steps: int = 100000  # random-action steps measuring max |input| (Appendix A: 100,000), cached
     probe_envs: int = 64  # parallel falls of the probe
     contact_force_threshold_n: float = 1.0  # a floor contact counts as a hit from this normal force
     observe_arms: bool = False  # also give the policy the 9 upper-body joint angles (not in 4.1.4: the exo cannot sense them)
-    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
-    falls: FallsConfig = field(default_factory=FallsConfig)
-    reward: RewardConfig = field(default_factory=RewardConfig)
+    actuation_delay_ms: float = 0.0  # command-to-motor delay, a whole number of physics steps (chapter 7's future work); 0 = off
+    output_noise: float = 0.0  # Gaussian motor torque noise, fraction of peak torque (chapter 7's future work); 0 = off
+    motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/actuation.py)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/model.py
+    falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/falls.py
+    reward: RewardWeights = field(default_factory=RewardWeights)  # safefall/reward.py
 
 
 @dataclass
@@ -104,8 +70,8 @@ class DirectionConfig:
 @dataclass
 class ControllerConfig:
     name: str = MISSING  # locked | freed | policy
-    stiffness: float = 75.0  # locked baseline: Nm/rad on the actuated joints (section 4.2)
-    damping: float = 2.5  # locked baseline: Nms/rad
+    stiffness: float = HOLD_STIFFNESS  # locked baseline: Nm/rad on the actuated joints (section 4.2)
+    damping: float = HOLD_DAMPING  # locked baseline: Nms/rad
 
 
 @dataclass
@@ -229,38 +195,39 @@ def register_configs() -> None:
 
 def load_run_config(path: str | Path) -> DictConfig:
     """A run's saved ``config.yaml`` on today's schema: keys added since the run was made take
-    their defaults, so an older run directory or shipped controller still loads."""
-    saved = OmegaConf.load(path)
+    their defaults and keys a newer schema dropped are left out, so an older run directory or
+    shipped controller still loads."""
+    saved = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
     env_schema = GymEnvConfig if saved.get("env", {}).get("kind") == "gym" else EnvConfig
     base = OmegaConf.merge(OmegaConf.structured(Config), {"env": OmegaConf.structured(env_schema)})
-    OmegaConf.set_struct(base, False)  # keep keys a newer schema dropped rather than fail on them
-    return OmegaConf.merge(base, saved)
+    return OmegaConf.merge(base, _known_keys(saved, base))
 
 
-def physics_options(cfg: PhysicsConfig | DictConfig) -> PhysicsOptions:
-    return PhysicsOptions(solver_iterations=int(cfg.solver_iterations),
-                          contact_solref=tuple(cfg.contact_solref), contact_solimp=tuple(cfg.contact_solimp),
-                          cocontraction_stiffness=float(cfg.cocontraction_stiffness),
-                          cocontraction_damping=float(cfg.cocontraction_damping))
+def _known_keys(saved: Any, schema: Any) -> Any:
+    """``saved`` without the keys ``schema`` (a structured config) does not have, at every depth."""
+    if not isinstance(saved, dict) or not OmegaConf.is_dict(schema):
+        return saved
+    if OmegaConf.get_type(schema) is dict:  # a free-form mapping: keep everything
+        return saved
+    known = set(schema.keys())  # includes keys whose value is still MISSING
+    return {k: _known_keys(v, schema._get_node(k)) for k, v in saved.items() if k in known}
 
 
-def fall_ranges(cfg: FallsConfig | DictConfig) -> FallRanges:
-    return FallRanges(direction_halfwidth_deg=float(cfg.direction_halfwidth_deg), tilt_deg=tuple(cfg.tilt_deg),
-                      velocity_mps=tuple(cfg.velocity_mps), angular_velocity_radps=tuple(cfg.angular_velocity_radps),
-                      mass_kg=tuple(cfg.mass_kg), jitter=float(cfg.jitter))
+def as_dataclass(cls: type, node: Any) -> Any:
+    """A config group (DictConfig, dict or already the dataclass) as its dataclass, e.g.
+    ``as_dataclass(FallsConfig, cfg.env.falls)``; keys the dataclass does not know (an older
+    run's) are dropped."""
+    if isinstance(node, cls):
+        return node
+    data = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node)
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in data.items() if k in names})
 
 
-def fall_sampler(direction: str, cfg: FallsConfig | DictConfig) -> FallSampler:
-    """The training distribution of ``direction`` with every deviation ``env.falls`` switches on;
-    validation falls draw from the same one (safefall.validation)."""
-    return FallSampler(direction, fall_ranges(cfg), float(cfg.arms_back_fraction),
-                       float(cfg.strength_diagonal_fraction), float(cfg.named_arms_fraction),
-                       float(cfg.named_arms_jitter_deg))
-
-
-def reward_weights(cfg: RewardConfig | DictConfig) -> RewardWeights:
-    """The env's weights from the config group: the two dataclasses name the same fields."""
-    return RewardWeights(**{f.name: float(getattr(cfg, f.name)) for f in fields(RewardWeights)})
+def fall_sampler(direction: str, env_cfg: Any) -> FallSampler:
+    """The training distribution of ``direction`` with every deviation ``env.falls`` switches on,
+    mass drawn when ``env.randomise_mass``; validation falls draw from the same one (safefall.validation)."""
+    return FallSampler(direction, as_dataclass(FallsConfig, env_cfg.falls), bool(env_cfg.get("randomise_mass", True)))
 
 
 def validate(cfg: Any) -> None:
@@ -352,15 +319,24 @@ def validate(cfg: Any) -> None:
     positive("env.probe_steps", e.probe_steps)
     positive("env.probe_envs", e.probe_envs)
     positive("env.contact_force_threshold_n", e.contact_force_threshold_n, strict=False)
-    for f in fields(RewardConfig):  # weights and c_h: their signs live in reward.py
+    for f in fields(RewardWeights):  # weights and c_h: their signs live in reward.py
         positive(f"env.reward.{f.name}", getattr(e.reward, f.name), strict=False)
     positive("env.physics.solver_iterations", e.physics.solver_iterations)
     positive("env.physics.cocontraction_stiffness", e.physics.cocontraction_stiffness, strict=False)
     positive("env.physics.cocontraction_damping", e.physics.cocontraction_damping, strict=False)
-    if len(e.physics.contact_solref) != 2:
-        raise ConfigError(f"env.physics.contact_solref needs 2 numbers, got {list(e.physics.contact_solref)}")
-    if len(e.physics.contact_solimp) != 5:
-        raise ConfigError(f"env.physics.contact_solimp needs 5 numbers, got {list(e.physics.contact_solimp)}")
+    for name in ("contact", "limit"):
+        if len(e.physics[f"{name}_solref"]) != 2:
+            raise ConfigError(f"env.physics.{name}_solref needs 2 numbers, got {list(e.physics[f'{name}_solref'])}")
+        if len(e.physics[f"{name}_solimp"]) != 5:
+            raise ConfigError(f"env.physics.{name}_solimp needs 5 numbers, got {list(e.physics[f'{name}_solimp'])}")
+    positive("env.actuation_delay_ms", e.actuation_delay_ms, strict=False)
+    for name, hz, substeps in (("env", e.control_hz, e.substeps), ("task", cfg.task.control_hz, cfg.task.substeps)):
+        step_ms = 1e3 / (hz * substeps)
+        if abs(e.actuation_delay_ms / step_ms - round(e.actuation_delay_ms / step_ms)) > 1e-6:
+            raise ConfigError(f"env.actuation_delay_ms={e.actuation_delay_ms} is not a whole number of {name}'s "
+                              f"physics steps ({step_ms:g} ms); choose a multiple of {step_ms:g} ms")
+    positive("env.output_noise", e.output_noise, strict=False)
+    positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
     for key in ("tilt_deg", "velocity_mps", "angular_velocity_radps", "mass_kg"):
         interval(f"env.falls.{key}", e.falls[key])
     positive("env.falls.mass_kg[0]", e.falls.mass_kg[0])

@@ -11,13 +11,20 @@ assembly, mass randomisation, input noise) lives in ``safefall.transforms``.
   100 Hz x 2 (5 ms) in training, 1000 Hz x 1 (1 ms) for the test cases (section 4.2).
 * Episodes last ``episode_s`` (2 s, section 4.1.2) and end *truncated*; nothing terminates a fall
   early, so ``terminated`` is always False.
-* ``actuation="motors"``: the 8 motors, torque = gear x action. ``actuation="locked"``: the state
-  of the art baseline, the motors removed and the actuated joints held at their initial pose by
-  75 Nm/rad and 2.5 Nms/rad (section 4.2); actions are ignored.
+* ``actuation="motors"``: the 8 motors, torque = gear x action through ``safefall.actuation``'s
+  motor model (torque-speed envelope, optional delay and output noise), every physics step.
+  ``actuation="locked"``: the state of the art baseline, the motors removed and the actuated
+  joints held at their initial pose by ``HOLD_STIFFNESS`` / ``HOLD_DAMPING`` (75 Nm/rad,
+  2.5 Nms/rad, section 4.2); actions are ignored.
+* The fall's total mass comes from its ``FallSpec`` (the sampler draws it, 4.1.2 item 4) and is
+  set in one place, ``set_total_mass``; the ``mass`` observation is that total (kg), read back
+  with ``mj_getTotalmass``.
 * Randomness comes only from ``self.rng`` (numpy), seeded in ``_set_seed``; transforms that
   randomise draw from it too.
 
-Observations are read after each control step: joint angles and velocities are current; the IMU
+Every output of a step is declared once, in ``OUTPUTS`` (key and width); the specs, the step
+buffer's columns and the TensorDict all derive from it. Observations are read after each
+control step: joint angles and velocities are current; the IMU
 readings are MuJoCo's sensors from the last physics step's forward pass (one physics step old,
 as with ``mj_step``); ``actuator_torque`` is the torque applied during that step.
 """
@@ -35,10 +42,11 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from safefall import reward as R
+from safefall.actuation import MotorConfig, Motors, delay_steps
 from safefall.falls import FallSource, FallSpec
 from safefall.impacts import ImpactRecorder
-from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid, PhysicsOptions,
-                            load_model)
+from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
+                            Humanoid, PhysicsConfig, load_model)
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -61,25 +69,27 @@ def policy_observation_keys(observe_arms: bool = False) -> tuple[str, ...]:
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                         mujoco.mjtWarning.mjWARN_BADQACC)
 
+_A, _P, _I3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
+#: Every float output of a step, declared once: key (nested as a tuple) -> width. Three groups:
+#: what the sensors and the task read of the physics, the reward, and the impacts.
+OUTPUTS: dict[str | tuple[str, str], int] = {
+    # observations (4.1.4) and what the task reads of the physics
+    "actuator_pos": _A, "actuator_vel": _A, "actuator_torque": _A, "mass": 1,
+    "imu_accel": _I3, "imu_gyro": _I3, "imu_velocity": _I3, "imu_gravity": _I3,
+    "arm_pos": len(COCONTRACTED_JOINTS), "time": 1, "head_height": 1, "torso_cos_tilt": 1,
+    # the reward: the total (reward spec), its two halves for Eq. 4.1, and every term
+    "reward": 1, "reward_future": 1, "reward_immediate": 1, **{("reward_terms", t): 1 for t in R.TERMS},
+    # impacts so far (section 4.2); ("impacts", "hit") is the one boolean output
+    ("impacts", "max_force"): _P, ("impacts", "impact_velocity"): _P,
+}
 
-#: Float outputs of a step that sit at the root of the TensorDict (besides reward and done).
-_OBS_FLOAT_KEYS = (POLICY_OBSERVATION_KEYS + ARM_OBSERVATION_KEYS
-                   + ("time", "head_height", "torso_cos_tilt", "reward_future", "reward_immediate"))
 
-
-def _float_layout() -> tuple[dict[str, slice], int]:
-    """Column ranges of every float output in the step buffer (``p`` is internal: Eq. 4.5's p_k)."""
-    a, p, i3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
-    widths = {"actuator_pos": a, "actuator_vel": a, "actuator_torque": a, "mass": 1,
-              "imu_accel": i3, "imu_gyro": i3, "imu_velocity": i3, "imu_gravity": i3,
-              "arm_pos": len(COCONTRACTED_JOINTS),
-              "time": 1, "head_height": 1, "p": 1, "torso_cos_tilt": 1,
-              "reward_future": 1, "reward_immediate": 1, "reward": 1,
-              **{t: 1 for t in R.TERMS}, "max_force": p, "impact_velocity": p}
+def _columns() -> tuple[dict, int]:
+    """Column range of every output in the step buffer, in ``OUTPUTS`` order."""
     layout, start = {}, 0
-    for key, w in widths.items():
-        layout[key] = slice(start, start + w)
-        start += w
+    for key, width in OUTPUTS.items():
+        layout[key] = slice(start, start + width)
+        start += width
     return layout, start
 
 
@@ -100,11 +110,14 @@ class FallEnv(EnvBase):
         control_hz: float = 100.0,
         substeps: int = 2,
         episode_s: float = 2.0,
-        physics: PhysicsOptions | None = None,
+        physics: PhysicsConfig | None = None,
         reward_weights: R.RewardWeights | None = None,
         actuation: str = "motors",
-        locked_stiffness: float = 75.0,
-        locked_damping: float = 2.5,
+        locked_stiffness: float = HOLD_STIFFNESS,
+        locked_damping: float = HOLD_DAMPING,
+        motor: MotorConfig | None = None,
+        actuation_delay_ms: float = 0.0,
+        output_noise: float = 0.0,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         seed: int | None = None,
@@ -120,8 +133,10 @@ class FallEnv(EnvBase):
             raise ValueError(f"episode_s must be positive, got {episode_s}")
         if actuation not in ACTUATIONS:
             raise ValueError(f"unknown actuation {actuation!r}; valid choices: {list(ACTUATIONS)}")
+        if output_noise < 0:
+            raise ValueError(f"output_noise must be >= 0, got {output_noise}")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.falls = falls
         self.control_hz = float(control_hz)
         self.substeps = int(substeps)
@@ -132,10 +147,9 @@ class FallEnv(EnvBase):
         self.locked_damping = locked_damping
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
-        base_options = physics or PhysicsOptions()
-        timestep = self.control_dt / self.substeps
-        self.physics = PhysicsOptions(**{**base_options.__dict__, "timestep_s": timestep})
-        base = load_model(self.physics)
+        self.physics = physics or PhysicsConfig()
+        self.timestep = self.control_dt / self.substeps
+        base = load_model(self.physics, self.timestep)
         self.humanoid = Humanoid(base)
         h = self.humanoid
         if actuation == "locked":
@@ -143,49 +157,56 @@ class FallEnv(EnvBase):
             base.dof_damping[h.actuated_dof] = locked_damping
         self._base_mass = base.body_mass.copy()
         self._base_inertia = base.body_inertia.copy()
-        self.models = [copy.copy(base) for _ in range(self.num_envs)]
+        self.models = [copy.copy(base) for _ in range(n)]
         self.datas = [mujoco.MjData(m) for m in self.models]
-        self.impacts = ImpactRecorder(self.num_envs, contact_force_threshold_n)
-        self.current_falls: list[FallSpec | None] = [None] * self.num_envs
-        n = self.num_envs
+        self.rng = np.random.default_rng(seed)
+        motor = motor or MotorConfig()
+        self.motors = Motors(n, len(ACTUATED_JOINTS), envelope=bool(motor.envelope),
+                             no_load_speed=float(motor.no_load_speed_radps),
+                             delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
+                             rng=self.rng)
+        self.impacts = ImpactRecorder(n, contact_force_threshold_n, self.max_steps * self.substeps, self.timestep)
+        self.current_falls: list[FallSpec | None] = [None] * n
+        self._mass = np.zeros(n)
         self._step_count = np.zeros(n, dtype=np.int64)
         self._p_prev = np.zeros(n)
         self._head_prev = np.zeros(n)
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
-        self._layout, self._width = _float_layout()
+        self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
         self._make_specs()
-        self.rng = np.random.default_rng(seed)
         if seed is not None:
             self.set_seed(seed)
 
     # ---- specs -------------------------------------------------------------------------------
     def _make_specs(self) -> None:
-        n, a, p, i3 = self.num_envs, len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
-        f = lambda *s: Unbounded(shape=(n, *s), dtype=torch.float32, device=self.device)  # noqa: E731
-        self.action_spec = Bounded(-1.0, 1.0, shape=(n, a), dtype=torch.float32, device=self.device)
-        self.observation_spec = Composite(
-            actuator_pos=f(a), actuator_vel=f(a), actuator_torque=f(a), mass=f(1),
-            imu_accel=f(i3), imu_gyro=f(i3), imu_velocity=f(i3), imu_gravity=f(i3),
-            arm_pos=f(len(COCONTRACTED_JOINTS)), time=f(1), head_height=f(1), torso_cos_tilt=f(1),
-            reward_future=f(1), reward_immediate=f(1),
-            reward_terms=Composite({t: f(1) for t in R.TERMS}, shape=(n,), device=self.device),
-            impacts=Composite(
-                max_force=f(p), impact_velocity=f(p),
-                hit=Binary(n=p, shape=(n, p), dtype=torch.bool, device=self.device),
-                shape=(n,), device=self.device),
-            shape=(n,), device=self.device,
-        )
-        self.reward_spec = f(1)
-        done = lambda: Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
-        self.done_spec = Composite(done=done(), terminated=done(), truncated=done(), shape=(n,), device=self.device)
+        n, dev = self.num_envs, self.device
+        f = lambda w: Unbounded(shape=(n, w), dtype=torch.float32, device=dev)  # noqa: E731
+        observations: dict = {}
+        for key, width in OUTPUTS.items():
+            if key == "reward":
+                continue
+            if isinstance(key, tuple):
+                observations.setdefault(key[0], {})[key[1]] = f(width)
+            else:
+                observations[key] = f(width)
+        observations["impacts"]["hit"] = Binary(n=_P, shape=(n, _P), dtype=torch.bool, device=dev)
+        nested = {k: Composite(v, shape=(n,), device=dev) if isinstance(v, dict) else v for k, v in observations.items()}
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, _A), dtype=torch.float32, device=dev)
+        self.observation_spec = Composite(nested, shape=(n,), device=dev)
+        self.reward_spec = f(OUTPUTS["reward"])
+        done = lambda: Binary(n=1, shape=(n, 1), dtype=torch.bool, device=dev)  # noqa: E731
+        self.done_spec = Composite(done=done(), terminated=done(), truncated=done(), shape=(n,), device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
+        self.motors.rng = self.rng
 
-    # ---- public methods transforms may call ------------------------------------------------
+    # ---- public methods ----------------------------------------------------------------------
     def set_total_mass(self, mass_kg: Sequence[float] | np.ndarray, envs: Sequence[int] | np.ndarray) -> None:
-        """Scale every body's mass and inertia of the given falls to a total mass (mj_setTotalmass)."""
+        """Scale every body's mass and inertia of the given falls to a total mass (mj_setTotalmass).
+
+        The one place a fall's mass is set; the ``mass`` observation reads it back from MuJoCo."""
         for i, mass in zip(np.asarray(envs).reshape(-1), np.asarray(mass_kg, dtype=float).reshape(-1)):
             if not mass > 0:
                 raise ValueError(f"total mass must be positive, got {mass} kg for fall {i}")
@@ -193,8 +214,10 @@ class FallEnv(EnvBase):
             m.body_mass[:] = self._base_mass
             m.body_inertia[:] = self._base_inertia
             mujoco.mj_setTotalmass(m, float(mass))
+            self._mass[i] = mujoco.mj_getTotalmass(m)
 
     def total_mass(self) -> np.ndarray:
+        """Each fall's total mass (kg), as MuJoCo computes it from the bodies."""
         return np.array([mujoco.mj_getTotalmass(m) for m in self.models])
 
     def snapshot(self) -> dict[str, np.ndarray]:
@@ -224,8 +247,8 @@ class FallEnv(EnvBase):
         for i, spec in zip(envs, specs):
             self._reset_one(int(i), spec)
         self.impacts.reset(envs)
-        obs = self._observe(np.zeros((self.num_envs, len(ACTUATED_JOINTS))), np.zeros(self.num_envs),
-                            np.zeros(self.num_envs))
+        self.motors.reset(envs)
+        obs = self._outputs(np.zeros((self.num_envs, _A)), np.zeros(self.num_envs), np.zeros(self.num_envs))
         done = torch.zeros((self.num_envs, 1), dtype=torch.bool, device=self.device)
         obs.update({"done": done, "terminated": done.clone(), "truncated": done.clone()})
         return obs
@@ -234,9 +257,7 @@ class FallEnv(EnvBase):
         """Set fall i's initial state from its FallSpec (section 4.1.2, reference-facts)."""
         m, d, h = self.models[i], self.datas[i], self.humanoid
         self.current_falls[i] = spec
-        m.body_mass[:] = self._base_mass
-        m.body_inertia[:] = self._base_inertia
-        mujoco.mj_setTotalmass(m, spec.mass_kg)
+        self.set_total_mass([spec.mass_kg], [i])
         mujoco.mj_resetData(m, d)
         phi, tilt = np.radians(spec.direction_deg), np.radians(spec.tilt_deg)
         direction = np.array([np.cos(phi), np.sin(phi), 0.0])
@@ -272,16 +293,20 @@ class FallEnv(EnvBase):
         for i in range(self.num_envs):
             weighted_force[i] = self._advance(i, action[i], self._buf)
         self._step_count += 1
-        return self._observe(action, weighted_force, self._step_count >= self.max_steps, step=True)
+        return self._outputs(action, weighted_force, self._step_count >= self.max_steps, step=True)
 
     def _advance(self, i: int, action: np.ndarray, buf: np.ndarray) -> float:
         """Run one control step of fall i; record impacts; return the peak Table-2-weighted floor force."""
         m, d, h = self.models[i], self.datas[i], self.humanoid
-        d.ctrl[:] = action if self.actuation == "motors" else 0.0
+        motors = self.actuation == "motors"
+        if not motors:
+            d.ctrl[:] = 0.0
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
+            if motors:  # the motor model acts on this physics step's joint speeds (safefall.actuation)
+                d.ctrl[:] = self.motors.command(i, action, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
             approach = self._approach_speeds(m, d, contacts, parts, geoms, hit, buf[6:]) if len(contacts) else {}
@@ -293,6 +318,7 @@ class FallEnv(EnvBase):
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
+            self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
         warning = d.warning
         if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
@@ -315,15 +341,25 @@ class FallEnv(EnvBase):
             out[int(part)] = max(out.get(int(part), 0.0), float(-v[2]))
         return out
 
-    # ---- observation -----------------------------------------------------------------------------
-    def _observe(self, action: np.ndarray, weighted_force: np.ndarray, truncated, step: bool = False) -> TensorDict:
-        """All outputs of one step. Floats are written into one [N, F] buffer that becomes one
-        tensor; each key is a view of it (one numpy-to-torch conversion per step, not 25)."""
-        n, h, lay = self.num_envs, self.humanoid, self._layout
-        buf = np.empty((n, self._width), dtype=np.float64)
+    # ---- outputs -----------------------------------------------------------------------------
+    def _outputs(self, action: np.ndarray, weighted_force: np.ndarray, truncated, step: bool = False) -> TensorDict:
+        """All outputs of one step (``OUTPUTS``): sensors, then reward, then impacts, written into
+        one [N, F] buffer that becomes one tensor; each key is a view of it."""
+        buf = np.empty((self.num_envs, self._width), dtype=np.float64)
+        p = self._read_sensors(buf)
+        self._write_reward(buf, p, action, weighted_force, step)
+        lay, rec = self._layout, self.impacts
+        buf[:, lay["impacts", "max_force"]] = rec.max_force
+        buf[:, lay["impacts", "impact_velocity"]] = rec.impact_velocity
+        return self._pack(buf, truncated, step)
+
+    def _read_sensors(self, buf: np.ndarray) -> np.ndarray:
+        """The observation and task columns of every fall (4.1.4); returns p_k of Eq. 4.5."""
+        h, lay = self.humanoid, self._layout
         imu = h.sensor_slices["all"]
         locked = self.actuation == "locked"
-        for i in range(n):
+        p = np.empty(self.num_envs)
+        for i in range(self.num_envs):
             d, row = self.datas[i], buf[i]
             q = d.qpos[h.actuated_qpos]
             qd = d.qvel[h.actuated_dof]
@@ -334,38 +370,53 @@ class FallEnv(EnvBase):
             row[lay["imu_accel"].start:lay["imu_velocity"].stop] = d.sensordata[imu]
             row[lay["imu_gravity"]] = h.imu_gravity(d)
             row[lay["arm_pos"]] = d.qpos[h.cocontracted_qpos]
-            row[lay["mass"].start] = self.models[i].body_subtreemass[0]
+            row[lay["mass"].start] = self._mass[i]
             row[lay["time"].start] = d.time
-            row[lay["p"].start] = h.weighted_com_height(d)
             row[lay["head_height"].start] = h.head_height(d)
             row[lay["torso_cos_tilt"].start] = h.torso_cos_tilt(d)
-        p, head = buf[:, lay["p"].start].copy(), buf[:, lay["head_height"].start].copy()
-        w, dt, zero = self.weights, self.control_dt, np.zeros(n)
+            p[i] = h.weighted_com_height(d)
+        return p
+
+    def _write_reward(self, buf: np.ndarray, p: np.ndarray, action: np.ndarray, weighted_force: np.ndarray,
+                      step: bool) -> None:
+        """The reward terms of section 4.1.3 (Eq. 4.4-4.7) and their Eq. 4.1 halves."""
+        lay = self._layout
+        head = buf[:, lay["head_height"].start].copy()
+        w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
         terms = {
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
             "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
-            "actuation": R.actuation_cost(action, w) if step and not locked else zero,
+            "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else zero,
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
         }
         self._p_prev, self._head_prev = p, head
         for k, v in terms.items():
-            buf[:, lay[k].start] = v
-        buf[:, lay["reward_future"].start] = sum(terms[t] for t in R.FUTURE_TERMS)
-        buf[:, lay["reward_immediate"].start] = sum(terms[t] for t in R.IMMEDIATE_TERMS)
-        buf[:, lay["reward"].start] = buf[:, lay["reward_future"].start] + buf[:, lay["reward_immediate"].start]
-        rec = self.impacts
-        buf[:, lay["max_force"]] = rec.max_force
-        buf[:, lay["impact_velocity"]] = rec.impact_velocity
+            buf[:, lay["reward_terms", k].start] = v
+        future = sum(terms[t] for t in R.FUTURE_TERMS)
+        immediate = sum(terms[t] for t in R.IMMEDIATE_TERMS)
+        buf[:, lay["reward_future"].start] = future
+        buf[:, lay["reward_immediate"].start] = immediate
+        buf[:, lay["reward"].start] = future + immediate
+
+    def _pack(self, buf: np.ndarray, truncated, step: bool) -> TensorDict:
+        """The step buffer as the env's TensorDict, nested as ``OUTPUTS`` declares it."""
+        n = self.num_envs
         flat = torch.from_numpy(buf.astype(np.float32))
-        v = {k: flat[:, s] for k, s in lay.items()}
         new = TensorDict._new_unsafe
-        out = {key: v[key] for key in _OBS_FLOAT_KEYS}
-        out["reward_terms"] = new({k: v[k] for k in R.TERMS}, batch_size=torch.Size([n]))
-        out["impacts"] = new({"max_force": v["max_force"], "impact_velocity": v["impact_velocity"],
-                              "hit": torch.from_numpy(rec.hit.copy())}, batch_size=torch.Size([n]))
+        out: dict = {}
+        for key, cols in self._layout.items():
+            if key == "reward" and not step:
+                continue
+            if isinstance(key, tuple):
+                out.setdefault(key[0], {})[key[1]] = flat[:, cols]
+            else:
+                out[key] = flat[:, cols]
+        out["impacts"]["hit"] = torch.from_numpy(self.impacts.hit.copy())
+        for group in ("reward_terms", "impacts"):
+            out[group] = new(out[group], batch_size=torch.Size([n]))
         if step:
             trunc = torch.from_numpy(np.asarray(truncated).reshape(n, 1).copy())
-            out.update(reward=v["reward"], done=trunc, terminated=torch.zeros_like(trunc), truncated=trunc.clone())
+            out.update(done=trunc, terminated=torch.zeros_like(trunc), truncated=trunc.clone())
         td = new(out, batch_size=torch.Size([n]))
         return td if self.device == torch.device("cpu") else td.to(self.device)

@@ -5,7 +5,8 @@ result is the ``results.json`` of the run directory:
 
     {"controller", "direction", "control_hz", "seed",
      "cases": {"T0": {"head_hit", "bodies": {part: {"hit", "max_force_N", "impact_velocity_mps",
-                                                    "first_contact_s"}},
+                                                    "first_contact_s"}; head also "hic15",
+                                                    "peak_acceleration_g"},
                       "categories": {category: {same keys}}, "fall": {FallSpec}}, ...},
      "summary": {"head_hits", "max_head_impact_velocity_mps", "cases"}}
 """
@@ -23,11 +24,11 @@ from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
-from safefall.config import fall_ranges, load_run_config
+from safefall.config import as_dataclass, load_run_config
 from safefall.factory import make_environment, zero_policy
-from safefall.falls import FallSpec, FixedFalls, arm_pose, load_falls, test_cases
+from safefall.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.impacts import summarise
-from safefall.model import ACTUATED_JOINTS, PART_NAMES, default_humanoid
+from safefall.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
 from safefall.reward import TERMS
 from safefall.rubric import RubricConfig, score_case
 
@@ -45,8 +46,8 @@ class Controller:
     name: str
     actuation: str  # "motors" or "locked" (FallEnv)
     policy: Policy
-    stiffness: float = 75.0
-    damping: float = 2.5
+    stiffness: float = HOLD_STIFFNESS
+    damping: float = HOLD_DAMPING
     env_cfg: Any = None
 
 
@@ -80,7 +81,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Control
     try:
         arch = OmegaConf.create({"hidden_units": saved["hidden_units"], "hidden_layers": saved["hidden_layers"],
                                  "input_scaled_init": False})
-        actor, _, _ = make_sac_agent(Bounded(-1.0, 1.0, shape=(8,)), saved["input_scale"], arch, device)
+        actor, _, _ = make_sac_agent(Bounded(-1.0, 1.0, shape=(len(ACTUATED_JOINTS),)), saved["input_scale"], arch, device)
         actor.load_state_dict(saved["actor"])
     except (KeyError, RuntimeError) as err:
         raise ckpt.CheckpointError(f"{file} is not a safefall policy ({err})") from None
@@ -108,7 +109,7 @@ def evaluation_falls(cfg: Any) -> list[FallSpec]:
     """The nine test cases of ``cfg.direction`` or, with ``cases=FILE``, the falls in that file."""
     if cfg.get("cases"):
         return load_falls(cfg.cases)
-    return test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
+    return test_cases(cfg.direction.name, as_dataclass(FallsConfig, cfg.env.falls))
 
 
 @torch.no_grad()
@@ -125,7 +126,7 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
-                           randomise_mass=False, seed=seed, device=device, input_scale=input_scale)
+                           seed=seed, device=device, input_scale=input_scale)
     base = env.base_env
     td = env.reset()
     frames: list[dict[str, np.ndarray]] = []
@@ -146,7 +147,8 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     rec = base.impacts
     cases = {}
     for i, fall in enumerate(falls):
-        case = summarise(rec.max_force[i], rec.impact_velocity[i], rec.hit[i], rec.first_contact_s[i])
+        case = summarise(rec.max_force[i], rec.impact_velocity[i], rec.hit[i], rec.first_contact_s[i],
+                         head=rec.head_injury(i))
         case["fall"] = fall.to_dict()
         if sums:
             case["episode_sums"] = {t: float(v[i]) for t, v in totals.items()}
@@ -162,8 +164,10 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
 
 def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
     head_v = [c["bodies"]["head"]["impact_velocity_mps"] for c in cases.values() if c["head_hit"]]
+    hic = [c["bodies"]["head"]["hic15"] for c in cases.values() if "hic15" in c["bodies"]["head"]]
     return {"cases": len(cases), "head_hits": sum(c["head_hit"] for c in cases.values()),
-            "max_head_impact_velocity_mps": max(head_v) if head_v else None}
+            "max_head_impact_velocity_mps": max(head_v) if head_v else None,
+            "max_head_hic15": max(hic) if hic else None}
 
 
 def decimate(series: dict[str, np.ndarray], every: int) -> dict[str, Any]:
@@ -184,12 +188,12 @@ def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec])
                               substeps=cfg.task.substeps, seed=cfg.seed, device=cfg.device, record=True)
     rubric_cfg = RubricConfig(**cfg.rubric) if cfg.get("rubric") else RubricConfig()
     humanoid = default_humanoid()
-    ranges = np.array([humanoid.joint_ranges[j] for j in ACTUATED_JOINTS])
+    ranges = humanoid.actuated_ranges
     out = {}
     for i, fall in enumerate(falls):
         case = cases[fall.name]
         case["rubric"] = score_case(series[i], case, series[i]["first_contact_s"], ranges,
-                                    cases[side[i].name]["head_hit"], rubric_cfg, humanoid.gear)
+                                    cases[side[i].name]["head_hit"], rubric_cfg)
         case["timeseries"] = decimate(series[i], every)
         out[fall.name] = case
     return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
@@ -214,19 +218,22 @@ def format_table(results: dict[str, Any]) -> str:
     """A terminal table: per case, head hit and impact velocity, and the max force per category."""
     def v(x):
         return "   -" if x is None else f"{x:4.2f}"
-    head = (f"{'case':6s} {'head':>5s} {'head v':>7s} {'head F':>8s} {'torso/waist F':>14s} "
+    head = (f"{'case':6s} {'head':>5s} {'head v':>7s} {'head F':>8s} {'HIC15':>6s} {'peak g':>6s} {'torso/waist F':>14s} "
             f"{'pelvis/thigh/u.arm F':>21s} {'shin/knee/l.arm F':>18s}")
     lines = [f"controller={results['controller']} direction={results['direction']} "
              f"control={results['control_hz']:g} Hz", head, "-" * len(head)]
     for name, c in results["cases"].items():
         cat = c["categories"]
-        lines.append(f"{name:6s} {'HIT' if c['head_hit'] else 'no':>5s} {v(c['bodies']['head']['impact_velocity_mps']):>7s} "
-                     f"{cat['head']['max_force_N']:8.0f} {cat['torso_waist']['max_force_N']:14.0f} "
+        hd = c["bodies"]["head"]
+        lines.append(f"{name:6s} {'HIT' if c['head_hit'] else 'no':>5s} {v(hd['impact_velocity_mps']):>7s} "
+                     f"{cat['head']['max_force_N']:8.0f} {hd.get('hic15', float('nan')):6.0f} "
+                     f"{hd.get('peak_acceleration_g', float('nan')):6.1f} {cat['torso_waist']['max_force_N']:14.0f} "
                      f"{cat['pelvis_thighs_upper_arms']['max_force_N']:21.0f} "
                      f"{cat['shins_knees_lower_arms']['max_force_N']:18.0f}")
     s = results["summary"]
     lines.append(f"head hits: {s['head_hits']} of {s['cases']}; max head impact velocity: "
-                 f"{v(s['max_head_impact_velocity_mps']).strip()} m/s (velocity toward the floor, forces in N)")
+                 f"{v(s['max_head_impact_velocity_mps']).strip()} m/s (velocity toward the floor, forces in N; "
+                 "HIC15 and peak head acceleration in g, soft contacts: for comparing controllers)")
     if all("rubric" in c for c in results["cases"].values()):
         from safefall.rubric import rubric_table
         lines += ["rubric (Table 4.2, computed):", rubric_table(results)]

@@ -10,22 +10,25 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import GymEnv
 
-from safefall.config import MIX_FRACTIONS, fall_ranges, physics_options, reward_weights
+from safefall.actuation import MotorConfig
+from safefall.config import as_dataclass, fall_sampler
 from safefall.env import FallEnv, policy_observation_keys
-from safefall.falls import FallSampler, FallSource
+from safefall.falls import MIX_FRACTIONS, FallSource
+from safefall.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.probe import cached_input_scale, probe_input_scale
-from safefall.reward import TERMS
-from safefall.transforms import ActionLowPass, EpisodeSums, InputNoise, MassRandomisation, ObservationAssembly
+from safefall.reward import TERMS, RewardWeights
+from safefall.transforms import ActionLowPass, EpisodeSums, InputNoise, ObservationAssembly
 
 
 def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = None,
                      control_hz: float | None = None, substeps: int | None = None,
-                     actuation: str = "motors", locked_stiffness: float = 75.0, locked_damping: float = 2.5,
-                     randomise_mass: bool | None = None, episode_sums: bool = False, seed: int | None = None,
+                     actuation: str = "motors", locked_stiffness: float = HOLD_STIFFNESS,
+                     locked_damping: float = HOLD_DAMPING, episode_sums: bool = False, seed: int | None = None,
                      input_scale: torch.Tensor | None = None, device: str = "cpu") -> TransformedEnv:
-    """The fall env with the thesis's transforms: mass randomisation (training), the action
-    low-pass filter, observation assembly and, if ``env.input_noise > 0``, input noise
-    (scaled by ``input_scale``, measured by the probe when not given).
+    """The fall env with the thesis's transforms: the action low-pass filter, observation
+    assembly and, if ``env.input_noise > 0``, input noise (scaled by ``input_scale``, measured
+    by the probe when not given). A fall's mass comes from ``falls`` (the training sampler
+    draws it, 4.1.2 item 4).
 
     ``control_hz`` / ``substeps`` / ``num_envs`` default to ``env_cfg``'s (training) values; the
     evaluation passes the test rate (1 kHz, 1 substep). ``episode_sums`` adds the per-episode
@@ -35,18 +38,17 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
     base = FallEnv(
         falls, int(num_envs or env_cfg.num_envs), control_hz=control_hz,
         substeps=int(substeps or env_cfg.substeps), episode_s=float(env_cfg.episode_s),
-        physics=physics_options(env_cfg.physics), reward_weights=reward_weights(env_cfg.reward),
+        physics=as_dataclass(PhysicsConfig, env_cfg.physics), reward_weights=as_dataclass(RewardWeights, env_cfg.reward),
         actuation=actuation, locked_stiffness=locked_stiffness, locked_damping=locked_damping,
+        motor=as_dataclass(MotorConfig, env_cfg.get("motor", {})),
+        actuation_delay_ms=float(env_cfg.get("actuation_delay_ms", 0.0)),
+        output_noise=float(env_cfg.get("output_noise", 0.0)),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         seed=seed, device=device,
     )
-    transforms = []
-    if env_cfg.randomise_mass if randomise_mass is None else randomise_mass:
-        lo, hi = env_cfg.falls.mass_kg
-        transforms.append(MassRandomisation(lo, hi))
     keys = policy_observation_keys(bool(env_cfg.observe_arms))
-    transforms += [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly(keys)]
+    transforms = [ActionLowPass(env_cfg.lowpass_cutoff_hz, control_hz), ObservationAssembly(keys)]
     if episode_sums:
         transforms.append(EpisodeSums(in_keys=["reward"] + [("reward_terms", t) for t in TERMS],
                                       out_keys=["episode_reward"] + [("episode_terms", t) for t in TERMS]))
@@ -73,7 +75,7 @@ def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) 
 
     def measure() -> torch.Tensor:
         probe_cfg = OmegaConf.merge(OmegaConf.create(plain), {"input_noise": 0.0})
-        env = make_environment(probe_cfg, FallSampler("forward", fall_ranges(probe_cfg.falls)),
+        env = make_environment(probe_cfg, fall_sampler("forward", probe_cfg),
                                num_envs=int(probe_cfg.probe_envs), seed=seed)
         try:
             return probe_input_scale(env, int(probe_cfg.probe_steps), max(probe_cfg.falls.mass_kg))
@@ -111,4 +113,4 @@ def make_collector(env: EnvBase, policy, *, steps_per_batch: int, total_frames: 
 
 def zero_policy(td):
     """The freed baseline's (and the locked baseline's) controller: no motor torque."""
-    return td.set("action", torch.zeros(td.batch_size + (8,), device=td.device))
+    return td.set("action", torch.zeros(td.batch_size + (len(ACTUATED_JOINTS),), device=td.device))

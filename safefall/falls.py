@@ -26,17 +26,27 @@ TEST_CASE_NAMES: tuple[str, ...] = ("T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L",
 ARM_POSES: tuple[str, ...] = ("mid", "side", "back")
 
 
-@dataclass(frozen=True)
-class FallRanges:
-    """The training distribution of section 4.1.2 (items 1-4); test cases use its ends and middles."""
+@dataclass
+class FallsConfig:
+    """``env.falls``: the training distribution of section 4.1.2 (items 1-4) and the shares of
+    falls drawn off it; test cases use its ends and middles. Hydra's structured config and the
+    sampler's input in one."""
 
-    direction_halfwidth_deg: float = 15.0
-    tilt_deg: tuple[float, float] = (5.0, 15.0)
-    velocity_mps: tuple[float, float] = (0.3, 0.5)
-    angular_velocity_radps: tuple[float, float] = (0.6, 1.0)
-    mass_kg: tuple[float, float] = (70.0, 90.0)
-    #: uniform jitter on every initial position and velocity of a training fall (reference-facts)
-    jitter: float = 0.01
+    direction_halfwidth_deg: float = 15.0  # fall direction = axis +- this (4.1.2, item 1)
+    tilt_deg: list[float] = field(default_factory=lambda: [5.0, 15.0])  # initial rotation toward the ground
+    velocity_mps: list[float] = field(default_factory=lambda: [0.3, 0.5])  # initial speed along the fall direction
+    angular_velocity_radps: list[float] = field(default_factory=lambda: [0.6, 1.0])  # rotation toward the fall
+    mass_kg: list[float] = field(default_factory=lambda: [70.0, 90.0])  # total mass range (T_M-/T_M+ ends)
+    jitter: float = 0.01  # uniform noise on every initial position/velocity of training falls (reference-facts)
+    pelvis_height_m: float = 0.87  # pelvis height is this times cos(0.75 * tilt) (reference-facts)
+    arms_back_fraction: float = 0.0  # share of training/validation falls with both arms in the back half of shoulder2 (not in 4.1.2)
+    strength_diagonal_fraction: float = 0.0  # share of training/validation falls with tilt, speed, angular speed at one quantile (not in 4.1.2)
+    named_arms_fraction: float = 0.0  # share of training/validation falls with the arms near T0's, T_AS's or T_AB's pose (not in 4.1.2)
+    named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
+
+
+#: The ``FallsConfig`` shares of training and validation falls drawn off 4.1.2's uniform ranges (all 0 by default).
+MIX_FRACTIONS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction")
 
 
 @dataclass(frozen=True)
@@ -109,7 +119,7 @@ def shoulder_back_halves() -> dict[str, tuple[float, float]]:
     return {"shoulder2_right": (0.5 * (r_lo + r_hi), r_lo), "shoulder2_left": (0.5 * (l_lo + l_hi), l_hi)}
 
 
-def test_cases(direction: str, ranges: FallRanges = FallRanges()) -> list[FallSpec]:
+def test_cases(direction: str, ranges: FallsConfig | None = None) -> list[FallSpec]:
     """The nine test cases of section 4.2 for a direction; each changes one feature of T0.
 
     T0 is the middle of every training range at 80 kg. T_L / T_R turn the fall direction by the
@@ -117,6 +127,7 @@ def test_cases(direction: str, ranges: FallRanges = FallRanges()) -> list[FallSp
     above for a forward fall; for a backward fall "left" is the pilot's left, i.e. 180 - 15 deg).
     """
     axis = direction_axis(direction)
+    ranges = ranges or FallsConfig()
     mid = lambda r: 0.5 * (r[0] + r[1])  # noqa: E731
     t0 = FallSpec("T0", axis, mid(ranges.tilt_deg), mid(ranges.velocity_mps),
                   mid(ranges.angular_velocity_radps), mid(ranges.mass_kg), arm_pose("mid"))
@@ -150,8 +161,8 @@ class FallSampler:
     """Training falls of one direction (section 4.1.2): uniform over every range, seeded by the
     generator the environment passes in, so a seed reproduces the sequence of falls.
 
-    The total mass (item 4) is the middle of its range here: it is drawn at reset by the
-    ``MassRandomisation`` transform, so that it is one switch to turn off and tested on its own.
+    The total mass (item 4) is drawn uniformly from its range (``randomise_mass``; the middle of
+    it otherwise) and travels with the FallSpec, which the env applies at reset.
 
     Three deviations from the uniform 4.1.2 distribution, each off (0) by default and drawn only
     when on, so the default keeps every seed's sequence of falls:
@@ -168,23 +179,21 @@ class FallSampler:
       its range. Uniform draws over nine joints almost never come near a named pose.
     """
 
-    def __init__(self, direction: str, ranges: FallRanges = FallRanges(), arms_back_fraction: float = 0.0,
-                 strength_diagonal_fraction: float = 0.0, named_arms_fraction: float = 0.0,
-                 named_arms_jitter_deg: float = 10.0):
-        for name, value in (("arms_back_fraction", arms_back_fraction),
-                            ("strength_diagonal_fraction", strength_diagonal_fraction),
-                            ("named_arms_fraction", named_arms_fraction)):
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {value}")
-        if named_arms_jitter_deg < 0:
-            raise ValueError(f"named_arms_jitter_deg must be >= 0, got {named_arms_jitter_deg}")
+    def __init__(self, direction: str, falls: FallsConfig | None = None, randomise_mass: bool = True):
+        falls = falls or FallsConfig()
+        for name in MIX_FRACTIONS:
+            if not 0.0 <= getattr(falls, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(falls, name)}")
+        if falls.named_arms_jitter_deg < 0:
+            raise ValueError(f"named_arms_jitter_deg must be >= 0, got {falls.named_arms_jitter_deg}")
         self.direction = direction
         self.axis_deg = direction_axis(direction)
-        self.ranges = ranges
-        self.arms_back_fraction = float(arms_back_fraction)
-        self.strength_diagonal_fraction = float(strength_diagonal_fraction)
-        self.named_arms_fraction = float(named_arms_fraction)
-        self.named_arms_jitter_deg = float(named_arms_jitter_deg)
+        self.ranges = falls
+        self.randomise_mass = bool(randomise_mass)
+        self.arms_back_fraction = float(falls.arms_back_fraction)
+        self.strength_diagonal_fraction = float(falls.strength_diagonal_fraction)
+        self.named_arms_fraction = float(falls.named_arms_fraction)
+        self.named_arms_jitter_deg = float(falls.named_arms_jitter_deg)
         self._named_poses = [arm_pose(p) for p in ARM_POSES]
         self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
         self._back_ranges = {j: (min(mid, back), max(mid, back)) for j, (mid, back) in shoulder_back_halves().items()}
@@ -208,13 +217,14 @@ class FallSampler:
                 j = self.named_arms_jitter_deg
                 arms = {name: float(np.clip(pose[name] + rng.uniform(-j, j), lo, hi))
                         for name, (lo, hi) in self._arm_ranges.items()}
+            mass = float(rng.uniform(*r.mass_kg)) if self.randomise_mass else 0.5 * (r.mass_kg[0] + r.mass_kg[1])
             out.append(FallSpec(
                 name=f"{self.direction}_train",
                 direction_deg=direction,
                 tilt_deg=strength[0],
                 velocity_mps=strength[1],
                 angular_velocity_radps=strength[2],
-                mass_kg=0.5 * (r.mass_kg[0] + r.mass_kg[1]),
+                mass_kg=mass,
                 arms=arms,
                 jitter=r.jitter,
             ))

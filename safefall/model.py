@@ -15,11 +15,19 @@ Choices the thesis leaves open (documented in README, "The model"):
   ``contact_solimp``); MuJoCo's own defaults (0.02, 1) / (0.9, 0.95, 0.001) change the locked
   baseline's head impact velocity by under 0.2 m/s.
 * The "knee" of Table 2 is a 0.07 m sphere on each shin at the knee joint.
+* Joint range ends are stiff: ``solreflimit = (0.005, 1)``, ``solimplimit = (0.95, 0.99, 0.001)``
+  on every hinge (``env.physics.limit_solref`` / ``limit_solimp``), so a motor at full torque
+  holds a joint within 1 deg of its range end (MuJoCo raises the time constant to two physics
+  steps, 10 ms, at the 5 ms training step). The humanoid's own soft ends (0.02 s, impedance from
+  0) let a 70 Nm knee push 8 deg past its extension end.
+* The head carries an accelerometer at its centre (``accel_head``): HIC15 and the peak head
+  acceleration (``safefall.injury``) come from it. It measures specific force, as a crash-test
+  dummy's head accelerometer does (1 g at rest, 0 in free fall).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Sequence
@@ -96,38 +104,53 @@ IMPACT_CATEGORIES: dict[str, tuple[str, ...]] = {
 }
 
 
-@dataclass(frozen=True)
-class PhysicsOptions:
-    """What the simulator needs beyond the MJCF; see ``safefall.config.PhysicsConfig``."""
-
-    timestep_s: float = 0.005
-    solver_iterations: int = 50
-    contact_solref: tuple[float, ...] = (0.015, 1.0)
-    contact_solimp: tuple[float, ...] = (0.9, 0.99, 0.003, 0.5, 2.0)
-    cocontraction_stiffness: float = 75.0
-    cocontraction_damping: float = 2.5
+#: Stiffness (Nm/rad) and damping (Nms/rad) of a joint "held" by the pilot's co-contraction
+#: (Table 4.1) and, on the actuated joints, of the locked baseline (section 4.2: "similar to the
+#: used upper body stiffness and damping values"). The one place these numbers are written.
+HOLD_STIFFNESS: float = 75.0
+HOLD_DAMPING: float = 2.5
 
 
-def load_model(options: PhysicsOptions | None = None, xml_path: Path | str = DEFAULT_XML) -> mujoco.MjModel:
-    """Compile the MJCF and apply the configurable physics (timestep, solver, contact softness)."""
-    options = options or PhysicsOptions()
-    if options.timestep_s <= 0:
-        raise ValueError(f"physics timestep must be positive, got {options.timestep_s} s")
+@dataclass
+class PhysicsConfig:
+    """What the simulator needs beyond the MJCF (``env.physics``); the timestep is the env's
+    (1 / (control_hz * substeps)). Hydra's structured config and the loader's input in one."""
+
+    solver_iterations: int = 50  # Newton iterations per step (reference-facts)
+    contact_solref: list[float] = field(default_factory=lambda: [0.015, 1.0])  # MuJoCo solref (timeconst, dampratio) of every geom
+    contact_solimp: list[float] = field(default_factory=lambda: [0.9, 0.99, 0.003, 0.5, 2.0])  # MuJoCo solimp of every geom
+    limit_solref: list[float] = field(default_factory=lambda: [0.005, 1.0])  # joint range ends (solreflimit): stiff, see the module docstring
+    limit_solimp: list[float] = field(default_factory=lambda: [0.95, 0.99, 0.001, 0.5, 2.0])  # joint range ends (solimplimit)
+    cocontraction_stiffness: float = HOLD_STIFFNESS  # upper-body co-contraction, Nm/rad (Table 4.1; Lee & Ashton-Miller)
+    cocontraction_damping: float = HOLD_DAMPING  # upper-body co-contraction, Nms/rad
+
+
+def load_model(physics: PhysicsConfig | None = None, timestep_s: float = 0.005,
+               xml_path: Path | str = DEFAULT_XML) -> mujoco.MjModel:
+    """Compile the MJCF and apply the configurable physics (timestep, solver, contact and joint-limit
+    softness, co-contraction)."""
+    physics = physics or PhysicsConfig()
+    if timestep_s <= 0:
+        raise ValueError(f"physics timestep must be positive, got {timestep_s} s")
     path = Path(xml_path)
     if not path.is_file():
         raise FileNotFoundError(f"MJCF model not found: {path}")
     model = mujoco.MjModel.from_xml_path(str(path))
-    model.opt.timestep = options.timestep_s
-    model.opt.iterations = options.solver_iterations
-    solref = np.asarray(options.contact_solref, dtype=float)
-    solimp = np.asarray(options.contact_solimp, dtype=float)
-    if solref.shape != (2,) or solimp.shape != (5,):
-        raise ValueError("contact_solref needs 2 numbers and contact_solimp 5 (MuJoCo's solref/solimp)")
-    model.geom_solref[:] = solref
-    model.geom_solimp[:] = solimp
+    model.opt.timestep = timestep_s
+    model.opt.iterations = physics.solver_iterations
+    for name in ("contact", "limit"):
+        solref = np.asarray(getattr(physics, f"{name}_solref"), dtype=float)
+        solimp = np.asarray(getattr(physics, f"{name}_solimp"), dtype=float)
+        if solref.shape != (2,) or solimp.shape != (5,):
+            raise ValueError(f"{name}_solref needs 2 numbers and {name}_solimp 5 (MuJoCo's solref/solimp), "
+                             f"got {list(solref)} and {list(solimp)}")
+    model.geom_solref[:] = physics.contact_solref
+    model.geom_solimp[:] = physics.contact_solimp
     humanoid = Humanoid(model)
-    model.jnt_stiffness[humanoid.cocontracted_jnt] = options.cocontraction_stiffness
-    model.dof_damping[humanoid.cocontracted_dof] = options.cocontraction_damping
+    model.jnt_solref[humanoid.hinge_jnt] = physics.limit_solref
+    model.jnt_solimp[humanoid.hinge_jnt] = physics.limit_solimp
+    model.jnt_stiffness[humanoid.cocontracted_jnt] = physics.cocontraction_stiffness
+    model.dof_damping[humanoid.cocontracted_dof] = physics.cocontraction_damping
     return model
 
 
@@ -150,6 +173,8 @@ class Humanoid:
         self.floor_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.head_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "head")
         self.torso_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        head_accel = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "accel_head")
+        self.head_accel = np.arange(model.sensor_adr[head_accel], model.sensor_adr[head_accel] + 3)
         # geom id -> Table 2 part index (-1: not a Table 2 part)
         self.geom_part = np.full(model.ngeom, -1, dtype=np.int64)
         for i, part in enumerate(BODY_PARTS):
@@ -175,7 +200,7 @@ class Humanoid:
         self.com_weights = w / w.sum()
         self.part_geoms = [np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in p.geoms])
                            for p in BODY_PARTS]
-        self.gear = model.actuator_gear[:, 0].copy()
+        self.gear = model.actuator_gear[:, 0].copy()  # peak torque of each motor (Nm), Table 4.1
         if model.nu != len(ACTUATED_JOINTS) or not np.array_equal(model.actuator_trnid[:, 0], self.actuated_jnt):
             raise ValueError("the model's actuators must drive ACTUATED_JOINTS in that order")
         self.sensor_slices = self._sensor_slices()
@@ -207,6 +232,16 @@ class Humanoid:
     # ---- readers (dm_control style): what the task side may look at --------------------------
     def head_height(self, data: mujoco.MjData) -> float:
         return float(data.geom_xpos[self.head_geom, 2])
+
+    def head_acceleration_g(self, data: mujoco.MjData) -> float:
+        """Magnitude of the head accelerometer's reading, in g (specific force: 1 at rest)."""
+        a = data.sensordata[self.head_accel]
+        return float(np.sqrt(a @ a) / -self.model.opt.gravity[2])
+
+    @cached_property
+    def actuated_ranges(self) -> np.ndarray:
+        """[8, 2] range ends of the actuated joints (rad), in actuator order."""
+        return self.model.jnt_range[self.actuated_jnt].copy()
 
     def torso_cos_tilt(self, data: mujoco.MjData) -> float:
         """Cosine of the torso's tilt from vertical: the world z of its body z-axis (the torso

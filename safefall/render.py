@@ -25,7 +25,7 @@ def fall_frames(env_cfg: Any, controller: Controller, fall: FallSpec, *, control
     """Frames of one fall at ``fps``, with their times."""
     env = make_environment(env_cfg, FixedFalls([fall]), num_envs=1, control_hz=control_hz, substeps=substeps,
                            actuation=controller.actuation, locked_stiffness=controller.stiffness,
-                           locked_damping=controller.damping, randomise_mass=False)
+                           locked_damping=controller.damping)
     base = env.base_env
     renderer = mujoco.Renderer(base.models[0], height, width)
     every = max(1, int(round(control_hz / fps)))

@@ -20,9 +20,10 @@ IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
-@dataclass(frozen=True)
+@dataclass
 class RewardWeights:
-    """Appendix C, Table 1 (c1..c4) and reference-facts (c_h)."""
+    """``env.reward``: Appendix C, Table 1 (c1..c4) and reference-facts (c_h). Hydra's structured
+    config and the env's weights in one."""
 
     impact: float = 3e-6  # c1, per N of weighted normal contact force (Eq. 4.4)
     energy: float = 2.0  # c2, vertical kinetic energy of the weighted COM (Eq. 4.5)

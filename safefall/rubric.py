@@ -12,15 +12,34 @@ reader can see, and change, what "close to the ground" or "jitter" means.
   3 if only distal limbs (and pelvis, thighs, shins, knees, arms, hands, feet) did.
 * **E3 Risk of head impact.** 1 if the head touched; 2 if the head's centre came below
   ``e3_margin_m`` (0.3 m, the c_h of Eq. 4.6); 3 otherwise.
-* **E4 Smoothness.** Jitter = the RMS of the actuator torques' content above ``e4_cutoff_hz``
-  (15 Hz) as a fraction of the motor's peak torque, the largest over the 8 motors (2 % of 70 Nm
-  is 1.4 Nm of ripple). "During" the fall runs to rest, the first moment after the
-  first non-foot contact when the torso moves slower than ``rest_speed_mps``; "after" is the rest
-  of the episode. Both below ``e4_jitter``: 3; only during: 2; otherwise 1.
-* **E5 Realistic / natural fall.** From the actuated joints: the share of time any is within
-  ``e5_near_limit_deg`` of a range end, whether any is forced ``e5_beyond_deg`` past one, and
-  the peak joint speed. Near-limit share < ``e5_near_share`` and peak speed < ``e5_gradual_radps``:
-  3; not forced past a limit and peak speed < ``e5_fast_radps``: 2; otherwise 1.
+* **E4 Smoothness.** Jitter is what an observer sees: the actuated joints shaking. A joint's
+  high-frequency part is its angle minus a local quadratic fit over 1 / ``e4_cutoff_hz`` (100 ms;
+  10 Hz is faster than voluntary limb movement, whose bandwidth is a few Hz); a moment counts
+  as shaking when any joint's part exceeds ``e4_amplitude_deg`` (0.5 deg), held for half a
+  period at the cut-off (50 ms) so an oscillation's zero crossings count too. An impact makes
+  a held leg ring (the locked baseline's 75 Nm/rad hold rings for about 0.3 s after the knees
+  land), and so does a joint hitting its end stop; that is not jitter. The ``e4_ring_s`` (0.3 s)
+  after each impact are not judged: each part's first floor contact (the feet's at the standing
+  start included) and each joint's first arrival within ``e4_end_stop_deg`` of each range end. A
+  segment has jitter when it shakes for more than ``e4_share`` (25 %) of its judged time (and
+  at least 0.1 s of it is judged). "During" the fall runs to rest, the first moment after the
+  first non-foot contact when the torso moves slower than ``rest_speed_mps``; "after" is the
+  rest of the episode. No jitter in either: 3; none during: 2; otherwise 1 (Table 4.2).
+* **E5 Realistic / natural fall.** From the actuated joints:
+  - *forcing*: the largest excursion past any range end, ``e5_max_overshoot_deg``; more than
+    ``e5_beyond_deg`` (2 deg) forces a joint into hyperextension or -flexion (with the model's
+    stiff range ends a full-torque motor holds a joint within 1 deg of its end);
+  - *near the maximum range*: the share of time any joint is within ``e5_near_limit_deg`` of a
+    range end it moved into. A joint that starts at a range end (the knee, at its -2 deg
+    extension end, in every standing start) is not counted until it first leaves that end;
+  - *speed*: the peak joint speed. Gradual is below ``e5_gradual_radps`` (7 rad/s, about the
+    knee's peak flexion speed in walking: 350-450 deg/s at 1-1.6 m/s, Mentiplay et al. 2018,
+    Gait & Posture 65:190-196); very fast is above ``e5_fast_radps`` (17.5 rad/s, 1,000 deg/s,
+    the order of the knee's peak speed in the swing of maximal sprinting, Kivi et al. 2002,
+    Med. Sci. Sports Exerc. 34:662-666), a speed no deliberate fall reaches.
+  Forcing or very fast: 1; no forcing, near-limit share at most ``e5_near_share`` and gradual: 3;
+  otherwise 2 (Table 4.2). The peak speed includes what impacts do to the joints, as an observer
+  would see it.
 * **E6 Dependence on the upper body.** The case is run again with the arms at the sides (the
   T_AS pose). Head hit in the case itself: 1 (not saved); safe only with its own arm pose: 2
   (saved by the upper body); safe with the arms at the sides too: 3 (does not rely on it).
@@ -40,17 +59,22 @@ CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 
 @dataclass
 class RubricConfig:
+    """``rubric.*``: the thresholds of the computed E1-E6; each one's source is in the module docstring."""
+
     e1_slowed: float = 1.0  # v_max / v_c at or below this: contact stops the upper body
     e1_slightly: float = 1.5  # ... at or below this: contact slows it somewhat
-    e3_margin_m: float = 0.3  # head centre height counted "close to the ground"
-    e4_cutoff_hz: float = 15.0  # torque content above this is jitter
-    e4_jitter: float = 0.02  # largest high-frequency torque RMS, as a fraction of peak torque, that is smooth
+    e3_margin_m: float = 0.3  # head centre height counted "close to the ground" (c_h of Eq. 4.6)
+    e4_cutoff_hz: float = 10.0  # joint-angle content above this is shaking, not movement
+    e4_amplitude_deg: float = 0.5  # high-frequency joint-angle excursion that counts as shaking
+    e4_share: float = 0.25  # a segment shaking longer than this share of its judged time has jitter
+    e4_ring_s: float = 0.3  # after each impact (a part's first floor contact, a joint reaching its end stop), this long is ringing, not jitter
+    e4_end_stop_deg: float = 1.0  # a joint this close to a range end has reached its end stop
     rest_speed_mps: float = 0.1  # torso speed below which the fall has come to rest
-    e5_near_limit_deg: float = 5.0  # within this of a range end counts as "at the limit"
+    e5_near_limit_deg: float = 5.0  # within this of a range end counts as "at the maximum range"
     e5_beyond_deg: float = 2.0  # this far past a range end is forced hyperextension/flexion
     e5_near_share: float = 0.05  # largest share of time near a limit for a gradual fall
-    e5_gradual_radps: float = 8.0  # peak actuated joint speed of a gradual fall
-    e5_fast_radps: float = 15.0  # peak actuated joint speed above which movements are "very fast"
+    e5_gradual_radps: float = 7.0  # peak actuated joint speed of a gradual fall (walking's knee, Mentiplay 2018)
+    e5_fast_radps: float = 17.5  # peak actuated joint speed above which movements are "very fast" (sprinting's knee)
 
 
 def _first_contact(first_contact_s: np.ndarray) -> float | None:
@@ -68,26 +92,86 @@ def _rest_index(t: np.ndarray, torso_speed: np.ndarray, t_contact: float | None,
     return int(after[0]) if after.size else len(t)
 
 
-def jitter(torque: np.ndarray, dt: float, cutoff_hz: float, peak_torque: np.ndarray) -> float:
-    """RMS of the torque content above ``cutoff_hz`` as a fraction of each motor's peak torque,
-    the largest over the actuators (0 for segments too short to tell)."""
-    if torque.shape[0] < 8:
-        return 0.0
-    spectrum = np.fft.rfft(torque - torque.mean(0), axis=0)
-    spectrum[np.fft.rfftfreq(torque.shape[0], dt) <= cutoff_hz] = 0.0
-    high = np.fft.irfft(spectrum, n=torque.shape[0], axis=0)
-    return float((np.sqrt((high ** 2).mean(0)) / peak_torque).max())
+def _smoothing_kernel(n: int) -> np.ndarray:
+    """Savitzky-Golay weights: the value at the centre of a local quadratic fit over n samples."""
+    x = np.arange(n) - n // 2
+    return np.linalg.pinv(np.vander(x, 3, increasing=True))[0]
+
+
+def high_frequency(q: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
+    """``q`` [T, J] minus its local quadratic fit over 1 / ``cutoff_hz`` s: what moves faster than
+    the cut-off. Local, so an impact's ringing stays where it happens; a quadratic trend (a
+    joint accelerating through the fall) leaves nothing behind."""
+    n = max(3, int(round(1.0 / cutoff_hz / dt)) | 1)
+    if q.shape[0] <= n:
+        return np.zeros_like(q)
+    h = n // 2
+    # odd reflection at the ends keeps a straight line straight
+    padded = np.concatenate([2 * q[:1] - q[h:0:-1], q, 2 * q[-1:] - q[-2:-h - 2:-1]])
+    kernel = _smoothing_kernel(n)[::-1]
+    smooth = np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(q.shape[1])], axis=1)
+    return q - smooth
+
+
+def shaking(q: np.ndarray, dt: float, cfg: RubricConfig) -> np.ndarray:
+    """[T] bool: the moments any joint of ``q`` [T, J] (rad) shakes (E4, see the module docstring)."""
+    above = (np.degrees(np.abs(high_frequency(q, dt, cfg.e4_cutoff_hz))) > cfg.e4_amplitude_deg).any(axis=1)
+    hold = max(1, int(round(0.5 / cfg.e4_cutoff_hz / dt)))
+    return np.convolve(above, np.ones(hold), mode="full")[:len(above)] > 0  # hold each for half a period
+
+
+def end_stop_arrivals(t: np.ndarray, q: np.ndarray, ranges: np.ndarray, margin_rad: float) -> np.ndarray:
+    """The first time each joint arrives at each of its range ends (comes within ``margin_rad`` of it
+    from farther away), as floor impacts count each part's first contact: a joint that bangs its
+    end stop again and again is judged, not excused."""
+    out = []
+    for at_end in (q < ranges[:, 0] + margin_rad, q > ranges[:, 1] - margin_rad):
+        arrive = at_end[1:] & ~at_end[:-1]
+        for j in np.flatnonzero(arrive.any(axis=0)):
+            out.append(t[1 + np.flatnonzero(arrive[:, j])[0]])
+    return np.array(out)
+
+
+def ringing(t: np.ndarray, impacts_s: np.ndarray, cfg: RubricConfig) -> np.ndarray:
+    """[T] bool: the moments an impact may ring, from half a smoothing window before each impact
+    to ``e4_ring_s`` after it."""
+    out = np.zeros(len(t), dtype=bool)
+    lead = 0.5 / cfg.e4_cutoff_hz
+    for t_c in impacts_s[np.isfinite(impacts_s)]:
+        out |= (t >= t_c - lead) & (t <= t_c + cfg.e4_ring_s)
+    return out
+
+
+def jitter_share(shake: np.ndarray, judged: np.ndarray, min_samples: int) -> float:
+    """Share of a segment's judged time (outside impact ringing) that shakes; 0 when fewer than
+    ``min_samples`` samples are judged (too short to tell)."""
+    n = int(judged.sum())
+    return float((shake & judged).sum() / n) if n >= min_samples else 0.0
+
+
+def near_limit_share(q: np.ndarray, ranges: np.ndarray, margin_rad: float) -> float:
+    """Share of time any joint is within ``margin_rad`` of a range end it moved into (E5): a joint
+    that starts near an end is not counted there until it first leaves it."""
+    lo, hi = ranges[:, 0], ranges[:, 1]
+    near_lo, near_hi = q < lo + margin_rad, q > hi - margin_rad
+    stays_lo = np.logical_and.accumulate(near_lo, axis=0)  # still at the end it started at
+    stays_hi = np.logical_and.accumulate(near_hi, axis=0)
+    near = (near_lo & ~stays_lo) | (near_hi & ~stays_hi)
+    return float(near.any(axis=1).mean()) if len(q) else 0.0
+
+
+def max_overshoot_deg(q: np.ndarray, ranges: np.ndarray) -> float:
+    """Largest excursion past any joint's range end (deg; 0 when every joint stays in range)."""
+    past = np.maximum(ranges[:, 0] - q, q - ranges[:, 1])
+    return float(np.degrees(max(float(past.max()), 0.0))) if past.size else 0.0
 
 
 def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contact_s: np.ndarray,
-               joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig(),
-               peak_torque: np.ndarray | None = None) -> dict:
-    """E1-E6 of one fall. ``series`` holds full-rate arrays ``t`` [T], ``actuator_torque``,
-    ``actuator_pos``, ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3];
-    ``joint_ranges`` is [8, 2] in radians; ``peak_torque`` [8] the motors' gears (Table 4.1 by
-    default); ``case`` is the fall's results.json entry."""
-    if peak_torque is None:
-        peak_torque = np.array([100.0, 70.0, 70.0, 100.0] * 2)
+               joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig()) -> dict:
+    """E1-E6 of one fall. ``series`` holds full-rate arrays ``t`` [T], ``actuator_pos``,
+    ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3];
+    ``joint_ranges`` is [8, 2] in radians (``Humanoid.actuated_ranges``); ``case`` is the fall's
+    results.json entry."""
     t = series["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     t_contact = _first_contact(first_contact_s)
@@ -111,25 +195,27 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
     metrics["e3_min_head_height_m"] = head_min
     e3 = 1 if case["head_hit"] else 2 if head_min < cfg.e3_margin_m else 3
 
-    rest = _rest_index(t, speed, t_contact, cfg)
-    during = jitter(series["actuator_torque"][:rest], dt, cfg.e4_cutoff_hz, peak_torque)
-    after = jitter(series["actuator_torque"][rest:], dt, cfg.e4_cutoff_hz, peak_torque)
-    metrics.update(e4_jitter_during=during, e4_jitter_after=after, rest_s=float(t[min(rest, len(t) - 1)]))
-    e4 = 3 if during < cfg.e4_jitter and after < cfg.e4_jitter else 2 if during < cfg.e4_jitter else 1
-
     q = series["actuator_pos"]
-    lo, hi = joint_ranges[:, 0], joint_ranges[:, 1]
-    margin = np.radians(cfg.e5_near_limit_deg)
-    near = ((q < lo + margin) | (q > hi - margin)).any(axis=1).mean()
-    beyond = bool(((q < lo - np.radians(cfg.e5_beyond_deg)) | (q > hi + np.radians(cfg.e5_beyond_deg))).any())
+    rest = _rest_index(t, speed, t_contact, cfg)
+    shake = shaking(q, dt, cfg)
+    impacts = np.concatenate([first_contact_s, end_stop_arrivals(t, q, joint_ranges, np.radians(cfg.e4_end_stop_deg))])
+    judged = ~ringing(t, impacts, cfg)
+    enough = int(round(1.0 / cfg.e4_cutoff_hz / dt))
+    during = jitter_share(shake[:rest], judged[:rest], enough)
+    after = jitter_share(shake[rest:], judged[rest:], enough)
+    metrics.update(e4_jitter_share_during=during, e4_jitter_share_after=after, rest_s=float(t[min(rest, len(t) - 1)]))
+    e4 = 3 if during <= cfg.e4_share and after <= cfg.e4_share else 2 if during <= cfg.e4_share else 1
+
+    near = near_limit_share(q, joint_ranges, np.radians(cfg.e5_near_limit_deg))
+    overshoot = max_overshoot_deg(q, joint_ranges)
     peak = float(np.abs(series["actuator_vel"]).max())
-    metrics.update(e5_near_limit_share=float(near), e5_beyond_limit=beyond, e5_peak_speed_radps=peak)
-    if near < cfg.e5_near_share and peak < cfg.e5_gradual_radps:
-        e5 = 3
-    elif not beyond and peak < cfg.e5_fast_radps:
-        e5 = 2
-    else:
+    metrics.update(e5_near_limit_share=near, e5_max_overshoot_deg=overshoot, e5_peak_speed_radps=peak)
+    if overshoot > cfg.e5_beyond_deg or peak >= cfg.e5_fast_radps:
         e5 = 1
+    elif near <= cfg.e5_near_share and peak < cfg.e5_gradual_radps:
+        e5 = 3
+    else:
+        e5 = 2
 
     e6 = 1 if case["head_hit"] else 2 if arms_side_head_hit else 3
     metrics["e6_head_hit_with_arms_at_sides"] = bool(arms_side_head_hit)

@@ -21,8 +21,8 @@ import numpy as np
 
 from safefall.evaluate import Controller, run_falls, summary
 from safefall.factory import fall_input_scale
-from safefall.falls import FallSpec, arm_pose, test_cases
-from safefall.config import fall_ranges
+from safefall.falls import FallsConfig, FallSpec, arm_pose, test_cases
+from safefall.config import as_dataclass
 
 
 def sweep_falls(cfg: Any) -> tuple[list[FallSpec], dict[str, Any]]:
@@ -99,7 +99,8 @@ def generalise(cfg: Any, controller: Controller) -> dict[str, Any]:
                      "direction_deg": f.direction_deg, "tilt_deg": f.tilt_deg, "velocity_mps": f.velocity_mps,
                      "angular_velocity_radps": f.angular_velocity_radps, "head_hit": head["hit"],
                      "head_max_force_N": head["max_force_N"],
-                     "head_impact_velocity_mps": head["impact_velocity_mps"] or 0.0})
+                     "head_impact_velocity_mps": head["impact_velocity_mps"] or 0.0,
+                     "head_hic15": head["hic15"], "head_peak_acceleration_g": head["peak_acceleration_g"]})
     hits = sum(r["head_hit"] for r in rows)
     return {"controller": controller.name, "control_hz": float(cfg.task.control_hz), **grid, "falls": rows,
             "summary": {"falls": len(rows), "head_hits": hits, "head_hit_rate": hits / len(rows)},
@@ -123,7 +124,7 @@ def noise_robustness(cfg: Any, controller: Controller) -> dict[str, Any]:
     from omegaconf import OmegaConf
 
     draws = int(cfg.noise.draws)
-    cases = test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
+    cases = test_cases(cfg.direction.name, as_dataclass(FallsConfig, cfg.env.falls))
     env_cfg = OmegaConf.merge(controller.env_cfg or cfg.env, {"input_noise": float(cfg.noise.fraction)})
     scale = fall_input_scale(env_cfg, cache_dir=cfg.train.probe_cache_dir)
     noisy_falls = [replace(c, name=f"{c.name}#{k}") for k in range(draws) for c in cases]

@@ -53,7 +53,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     # ---- environment and agent ------------------------------------------------------------
     if fall:
-        sampler = fall_sampler(cfg.direction.name, cfg.env.falls)
+        sampler = fall_sampler(cfg.direction.name, cfg.env)
         env = make_environment(cfg.env, sampler, episode_sums=True, seed=cfg.seed)
         input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)

@@ -2,12 +2,13 @@
 
 * :class:`ActionLowPass`: the 30 Hz first-order low-pass filter on the motor signal (4.1.2).
 * :class:`ObservationAssembly`: the policy's input vector (4.1.4).
-* :class:`MassRandomisation`: total mass uniform in 70-90 kg at every reset (4.1.2, item 4).
 * :class:`InputNoise`: Gaussian input noise, 2 % of each input's max |value| (Appendix A, Eq. 1).
 
 State that must survive between steps (the filter's last output) lives in the TensorDict and in
 the specs, the way TorchRL's ``StepCounter`` keeps its count, so batched and parallel envs work.
-Randomness is drawn from the base env's generator, so ``env.set_seed`` reproduces it.
+Randomness is drawn from the base env's generator, so ``env.set_seed`` reproduces it. The total
+mass of a fall (4.1.2, item 4) is not a transform: the fall sampler draws it with the rest of the
+initial state, and the env sets it in one place (``FallEnv.set_total_mass``).
 """
 
 from __future__ import annotations
@@ -94,31 +95,6 @@ class ObservationAssembly(CatTensors):
 
     def __init__(self, in_keys: Sequence[str] = POLICY_OBSERVATION_KEYS, out_key: str = "observation"):
         super().__init__(in_keys=list(in_keys), out_key=out_key, del_keys=False, sort=False)
-
-
-class MassRandomisation(Transform):
-    """Draw each reset fall's total mass uniformly from [low, high] kg (section 4.1.2, item 4) and
-    apply it through the env's public ``set_total_mass`` (MuJoCo's ``mj_setTotalmass``)."""
-
-    def __init__(self, low_kg: float = 70.0, high_kg: float = 90.0, mass_key: str = "mass"):
-        if not 0 < low_kg <= high_kg:
-            raise ValueError(f"mass range must satisfy 0 < low <= high, got [{low_kg}, {high_kg}] kg")
-        super().__init__(in_keys=[], out_keys=[])
-        self.low_kg, self.high_kg, self.mass_key = float(low_kg), float(high_kg), mass_key
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        base = self.parent.base_env
-        reset = _reset_mask(tensordict, base.num_envs, base.device)
-        envs = np.flatnonzero(reset.cpu().numpy())
-        masses = base.rng.uniform(self.low_kg, self.high_kg, len(envs))
-        base.set_total_mass(masses, envs)
-        mass = tensordict_reset.get(self.mass_key).clone()
-        mass[torch.as_tensor(envs, dtype=torch.long), 0] = torch.as_tensor(masses, dtype=mass.dtype)
-        tensordict_reset.set(self.mass_key, mass)
-        return tensordict_reset
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return tensordict
 
 
 class InputNoise(Transform):

@@ -23,20 +23,18 @@ from typing import Any
 
 import numpy as np
 
-from safefall.config import MIX_FRACTIONS, fall_ranges, fall_sampler, load_run_config
+from safefall.config import as_dataclass, load_run_config
 from safefall.evaluate import Controller, load_policy, make_controller, run_falls
-from safefall.falls import FallSpec, arm_pose, shoulder_back_halves, test_cases
+from safefall.falls import MIX_FRACTIONS, FallSampler, FallsConfig, FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
-def validation_falls(direction: str, ranges_cfg: Any, count: int, seed: int) -> list[FallSpec]:
-    """``count`` training-distribution falls of ``direction`` (mass drawn from its range, as
-    ``MassRandomisation`` does in training), reproducible from ``seed`` alone; with every
-    deviation from 4.1.2 the run's ``env.falls`` switches on (``config.fall_sampler``)."""
-    sampler = fall_sampler(direction, ranges_cfg)
-    ranges = sampler.ranges
-    rng = np.random.default_rng(seed)
-    falls = sampler.sample(rng, count)
-    return [replace(f, name=f"V{i:03d}", mass_kg=float(rng.uniform(*ranges.mass_kg))) for i, f in enumerate(falls)]
+def validation_falls(direction: str, falls_cfg: Any, count: int, seed: int, randomise_mass: bool = True) -> list[FallSpec]:
+    """``count`` training-distribution falls of ``direction`` (mass drawn from its range, as in
+    training), reproducible from ``seed`` alone; with every deviation from 4.1.2 the run's
+    ``env.falls`` switches on (the training sampler, ``FallSampler``)."""
+    sampler = FallSampler(direction, as_dataclass(FallsConfig, falls_cfg), randomise_mass)
+    falls = sampler.sample(np.random.default_rng(seed), count)
+    return [replace(f, name=f"V{i:03d}") for i, f in enumerate(falls)]
 
 
 def control_rate(env_cfg: Any, hz: float | None) -> tuple[float, int]:
@@ -71,7 +69,7 @@ class Validator:
         self.env_cfg = cfg.env
         self.falls = validation_falls(cfg.direction.name, cfg.env.falls, int(cfg.train.validation_falls),
                                       int(cfg.train.validation_seed))
-        self.cases = test_cases(cfg.direction.name, fall_ranges(cfg.env.falls))
+        self.cases = test_cases(cfg.direction.name, as_dataclass(FallsConfig, cfg.env.falls))
         hz = cfg.train.validation_hz
         self.validation_rate = control_rate(cfg.env, hz)
         self.test_rate = (float(cfg.task.control_hz), int(cfg.task.substeps))

@@ -3,10 +3,10 @@
 import pytest
 
 from safefall.falls import arm_pose, test_cases
-from safefall.config import fall_ranges, FallsConfig
+from safefall.falls import FallsConfig
 from safefall.validation import arms_back, format_by_arms, head_hits_by_arms
 
-CASES = {c.name: c for c in test_cases("forward", fall_ranges(FallsConfig()))}
+CASES = {c.name: c for c in test_cases("forward", FallsConfig())}
 
 
 def test_arms_back_puts_T_AB_at_the_back_end_and_T0_in_the_middle():

@@ -2,7 +2,8 @@
 
 import pytest
 from omegaconf import OmegaConf
-from omegaconf.errors import ValidationError
+from hydra.errors import ConfigCompositionException
+from omegaconf.errors import ConfigAttributeError, ValidationError
 
 from safefall.config import ConfigError, load_run_config, validate
 
@@ -29,6 +30,10 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.falls.named_arms_jitter_deg=-1", "env.falls.named_arms_jitter_deg"),
     ("env.reward.upright=-0.1", "env.reward.upright"),
     ("task.control_hz=0", "task.control_hz"),
+    ("env.actuation_delay_ms=-1", "env.actuation_delay_ms"),
+    ("env.actuation_delay_ms=3", "env.actuation_delay_ms"),
+    ("env.output_noise=-0.1", "env.output_noise"),
+    ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
     ("device=tpu", "device"),
 ])
 def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
@@ -37,8 +42,9 @@ def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
 
 
 def test_wrong_types_are_rejected_at_composition(make_cfg):
-    with pytest.raises(Exception, match="num_envs"):
+    with pytest.raises(ConfigCompositionException, match="num_envs") as info:
         make_cfg("env.num_envs=many")
+    assert isinstance(info.value.__cause__, ValidationError)  # the structured schema's type check
 
 
 def test_a_direction_outside_the_group_is_rejected(make_cfg):
@@ -49,9 +55,9 @@ def test_a_direction_outside_the_group_is_rejected(make_cfg):
 
 
 def test_unknown_keys_are_rejected(make_cfg):
-    with pytest.raises(Exception, match="buffer"):
+    with pytest.raises(ConfigCompositionException, match="env.buffer") as info:
         make_cfg("env.buffer=3")
-    assert ValidationError  # the structured schema is what rejects them
+    assert isinstance(info.value.__cause__, ConfigAttributeError)  # the structured schema has no such key
 
 
 def test_an_older_run_config_loads_with_todays_defaults_for_new_keys(make_cfg, tmp_path):

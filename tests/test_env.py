@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs, step_mdp
 from safefall.env import FallEnv
 from safefall.falls import FallSampler, FixedFalls, test_cases
 from safefall.model import COCONTRACTED_JOINTS
-from safefall.transforms import ActionLowPass, MassRandomisation, ObservationAssembly
+from safefall.transforms import ActionLowPass, ObservationAssembly
 
 
 @pytest.mark.parametrize("n", [1, 3])
@@ -20,7 +20,7 @@ def test_bare_env_passes_torchrl_spec_check(n):
 @pytest.mark.parametrize("n", [1, 3])
 def test_transformed_env_passes_torchrl_spec_check(n):
     env = TransformedEnv(FallEnv(FallSampler("backward"), n, seed=0),
-                         Compose(MassRandomisation(), ActionLowPass(30, 100), ObservationAssembly()))
+                         Compose(ActionLowPass(30, 100), ObservationAssembly()))
     check_env_specs(env, seed=0)
 
 
@@ -126,8 +126,8 @@ def test_arm_pose_is_an_opt_in_input_appended_after_the_thesis_inputs(make_cfg):
     """env.observe_arms: the 9 upper-body angles (rad) of the fall's arms, after the 97 inputs."""
     from safefall.factory import make_environment
     fall = test_cases("forward")[8]  # T_AB: arms back
-    plain = make_environment(make_cfg().env, FixedFalls([fall]), randomise_mass=False).reset()
-    armed = make_environment(make_cfg("env.observe_arms=true").env, FixedFalls([fall]), randomise_mass=False).reset()
+    plain = make_environment(make_cfg().env, FixedFalls([fall])).reset()
+    armed = make_environment(make_cfg("env.observe_arms=true").env, FixedFalls([fall])).reset()
     assert plain["observation"].shape == (1, 97) and armed["observation"].shape == (1, 106)
     torch.testing.assert_close(armed["observation"][:, :97], plain["observation"])
     want = torch.tensor([np.radians(fall.arms[j]) for j in COCONTRACTED_JOINTS], dtype=torch.float32)
@@ -141,3 +141,54 @@ def test_unstable_simulation_raises_a_clear_error():
     env.datas[0].qvel[:] = 1e12
     with pytest.raises(SimulationUnstableError, match="unstable in fall 0.*substeps"):
         env.step(td.set("action", torch.zeros(1, 8)))
+
+
+def test_observed_mass_is_the_drawn_mass_at_reset_and_100_steps_later():
+    """Section 4.1.4's total-mass input: each of N training falls reports the mass drawn for it,
+    the whole episode long (safefall.make_env, the public entry point, is training's env)."""
+    import safefall
+    env = safefall.make_env("forward", num_envs=4, seed=0)
+    td = env.reset()
+    drawn = np.array([f.mass_kg for f in env.base_env.current_falls])
+    assert np.ptp(drawn) > 2.0 and drawn.min() >= 70.0 and drawn.max() <= 90.0
+    np.testing.assert_allclose(td["mass"][:, 0].numpy(), drawn, rtol=1e-6)
+    np.testing.assert_allclose(env.base_env.total_mass(), drawn, rtol=1e-9)
+    for _ in range(100):
+        td = env.rand_step(td)["next"]
+    np.testing.assert_allclose(td["mass"][:, 0].numpy(), drawn, rtol=1e-6)
+    assert td["mass"].shape == (4, 1)
+
+
+def test_test_case_masses_are_observed():
+    """T_M- and T_M+ look different to the policy: 70 and 90 kg, and T0 80 kg, in the mass input."""
+    cases = test_cases("forward")
+    env = FallEnv(FixedFalls(cases), len(cases), control_hz=1000.0, substeps=1)
+    td = env.reset()
+    mass = dict(zip([c.name for c in cases], td["mass"][:, 0].tolist()))
+    assert mass["T_M+"] - mass["T_M-"] == pytest.approx(20.0, abs=1e-3)
+    assert mass["T0"] == pytest.approx(80.0, abs=1e-3) and mass["T_M-"] == pytest.approx(70.0, abs=1e-3)
+    for _ in range(10):
+        td = env.rand_step(td)["next"]
+    np.testing.assert_allclose(td["mass"][:, 0].numpy(), [c.mass_kg for c in cases], rtol=1e-6)
+
+
+def test_a_partial_reset_draws_a_new_mass_only_for_the_reset_fall():
+    import safefall
+    env = safefall.make_env("forward", num_envs=2, seed=1)
+    td = env.reset()
+    before = td["mass"].clone()
+    td = env.reset(td.set("_reset", torch.tensor([[False], [True]])))
+    assert td["mass"][0] == before[0] and td["mass"][1] != before[1]
+    np.testing.assert_allclose(env.base_env.total_mass(), td["mass"][:, 0].numpy(), rtol=1e-6)
+
+
+def test_every_output_is_declared_once():
+    """OUTPUTS is the one declaration: the specs and the TensorDict hold exactly its keys."""
+    from safefall.env import OUTPUTS
+    env = FallEnv(FallSampler("forward"), 2, seed=0)
+    td = env.reset()
+    declared = {k for k in OUTPUTS if k != "reward"} | {("impacts", "hit")}
+    spec_keys = {k for k in env.observation_spec.keys(True, True)}
+    assert declared == spec_keys
+    assert declared <= set(td.keys(True, True))
+    assert env.reward_spec.shape == (2, OUTPUTS["reward"])

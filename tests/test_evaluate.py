@@ -24,7 +24,10 @@ def test_results_have_the_documented_keys(make_cfg):
         assert list(case["categories"]) == CATEGORIES
         for entry in list(case["bodies"].values()) + list(case["categories"].values()):
             assert {"hit", "max_force_N", "impact_velocity_mps"} <= set(entry)
-    assert set(results["summary"]) >= {"head_hits", "max_head_impact_velocity_mps"}
+        assert {"hic15", "peak_acceleration_g"} <= set(case["bodies"]["head"])
+        assert {"E1", "E2", "E3", "E4", "E5", "E6"} <= set(case["rubric"])
+        assert {"e5_peak_speed_radps", "e5_max_overshoot_deg"} <= set(case["rubric"]["metrics"])
+    assert set(results["summary"]) >= {"head_hits", "max_head_impact_velocity_mps", "max_head_hic15"}
     json.dumps(results)  # serialisable
     assert "T_AB" in format_table(results)
 
@@ -37,6 +40,8 @@ def test_locked_baseline_hits_its_head_in_a_forward_t0_fall(make_cfg, tmp_path):
     head = results["cases"]["T0"]["bodies"]["head"]
     assert head["hit"] and head["impact_velocity_mps"] > 2.5
     assert results["summary"]["head_hits"] == 1
+    # the head's impact shows in its accelerometer: tens of g and a HIC15 well above a no-impact fall's
+    assert head["peak_acceleration_g"] > 30 and head["hic15"] > 50
 
 
 def test_unknown_controller_names_the_choices():
@@ -71,3 +76,21 @@ def test_cli_rejects_a_bad_fall_file_naming_entry_and_key(tmp_path):
     proc = _run("task=evaluate", f"cases={bad}", f"hydra.run.dir={tmp_path / 'run'}")
     assert proc.returncode != 0
     assert "entry 0 ('x'): missing key 'angular_velocity_radps'" in proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
+    """controllers/<direction>/results.json is what `task=evaluate` gives on a clean checkout, case
+    by case (impacts, head injury, rubric): python -m pytest -m slow."""
+    import json
+
+    from conftest import ROOT
+    from safefall.evaluate import evaluate
+    folder = ROOT / "controllers" / direction
+    results = evaluate(make_cfg("task=evaluate", "controller=policy", f"checkpoint={folder}", f"direction={direction}"))
+    saved = json.loads((folder / "results.json").read_text())
+    again = json.loads(json.dumps(results))
+    for part in ("cases", "summary"):
+        assert again[part] == saved[part], part
+    assert again["baseline"]["cases"] == saved["baseline"]["cases"]

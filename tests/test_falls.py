@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from safefall.falls import (ARM_POSES, TEST_CASE_NAMES, FallFileError, FallRanges, FallSampler, FallSpec, arm_pose,
+from safefall.falls import (ARM_POSES, TEST_CASE_NAMES, FallFileError, FallsConfig, FallSampler, FallSpec, arm_pose,
                             load_falls, test_cases)
 from safefall.model import COCONTRACTED_JOINTS, joint_ranges_deg
 
@@ -36,7 +36,7 @@ def test_sampler_is_reproducible_under_a_seed():
 
 def test_arms_back_oversampling_is_off_by_default_and_keeps_the_fall_sequence():
     a = FallSampler("forward").sample(np.random.default_rng(3), 20)
-    b = FallSampler("forward", arms_back_fraction=0.0).sample(np.random.default_rng(3), 20)
+    b = FallSampler("forward", FallsConfig(arms_back_fraction=0.0)).sample(np.random.default_rng(3), 20)
     assert a == b
 
 
@@ -46,24 +46,24 @@ def test_arms_back_oversampling_draws_that_share_of_falls_with_both_arms_behind(
     def behind(falls):  # right arm back at the low end of its range, left at the high end
         return np.mean([f.arms["shoulder2_right"] <= r_mid and f.arms["shoulder2_left"] >= l_mid for f in falls])
     uniform = behind(FallSampler("forward").sample(np.random.default_rng(0), 2000))
-    mixed = behind(FallSampler("forward", arms_back_fraction=0.5).sample(np.random.default_rng(0), 2000))
-    every = behind(FallSampler("forward", arms_back_fraction=1.0).sample(np.random.default_rng(0), 200))
+    mixed = behind(FallSampler("forward", FallsConfig(arms_back_fraction=0.5)).sample(np.random.default_rng(0), 2000))
+    every = behind(FallSampler("forward", FallsConfig(arms_back_fraction=1.0)).sample(np.random.default_rng(0), 200))
     assert abs(uniform - 0.25) < 0.04 and abs(mixed - (0.5 + 0.5 * 0.25)) < 0.04 and every == 1.0
     with pytest.raises(ValueError, match=r"arms_back_fraction must be in \[0, 1\]"):
-        FallSampler("forward", arms_back_fraction=1.5)
+        FallSampler("forward", FallsConfig(arms_back_fraction=1.5))
 
 
 def test_strength_diagonal_and_named_arms_are_off_by_default_and_keep_the_fall_sequence():
     a = FallSampler("forward").sample(np.random.default_rng(3), 20)
-    b = FallSampler("forward", strength_diagonal_fraction=0.0, named_arms_fraction=0.0).sample(
+    b = FallSampler("forward", FallsConfig(strength_diagonal_fraction=0.0, named_arms_fraction=0.0)).sample(
         np.random.default_rng(3), 20)
     assert a == b
 
 
 def test_strength_diagonal_falls_put_tilt_speed_and_spin_at_one_quantile():
-    r = FallRanges()
+    r = FallsConfig()
     q = lambda x, lim: (x - lim[0]) / (lim[1] - lim[0])  # noqa: E731
-    falls = FallSampler("forward", strength_diagonal_fraction=0.5).sample(np.random.default_rng(0), 2000)
+    falls = FallSampler("forward", FallsConfig(strength_diagonal_fraction=0.5)).sample(np.random.default_rng(0), 2000)
     on = [abs(q(f.tilt_deg, r.tilt_deg) - q(f.velocity_mps, r.velocity_mps)) < 1e-9
           and abs(q(f.tilt_deg, r.tilt_deg) - q(f.angular_velocity_radps, r.angular_velocity_radps)) < 1e-9
           for f in falls]
@@ -73,7 +73,7 @@ def test_strength_diagonal_falls_put_tilt_speed_and_spin_at_one_quantile():
 
 
 def test_named_arms_falls_start_near_t0_t_as_or_t_ab_arms():
-    falls = FallSampler("forward", named_arms_fraction=1.0, named_arms_jitter_deg=5.0).sample(
+    falls = FallSampler("forward", FallsConfig(named_arms_fraction=1.0, named_arms_jitter_deg=5.0)).sample(
         np.random.default_rng(0), 300)
     poses = {p: arm_pose(p) for p in ARM_POSES}
     nearest = []
@@ -87,9 +87,9 @@ def test_named_arms_falls_start_near_t0_t_as_or_t_ab_arms():
 
 def test_bad_mix_shares_are_refused_with_the_name():
     with pytest.raises(ValueError, match=r"strength_diagonal_fraction must be in \[0, 1\]"):
-        FallSampler("forward", strength_diagonal_fraction=-0.1)
+        FallSampler("forward", FallsConfig(strength_diagonal_fraction=-0.1))
     with pytest.raises(ValueError, match="named_arms_jitter_deg"):
-        FallSampler("forward", named_arms_jitter_deg=-1.0)
+        FallSampler("forward", FallsConfig(named_arms_jitter_deg=-1.0))
 
 
 def test_unknown_direction_names_the_valid_choices():

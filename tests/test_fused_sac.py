@@ -84,3 +84,32 @@ def test_fused_updates_lower_the_critic_loss_on_a_fixed_batch():
     for _ in range(100):
         last = update(batch)["loss_qvalue"]
     assert last < 0.5 * first
+
+
+def test_fused_and_torchrl_losses_agree_on_one_batch():
+    """On the same actor, Q-nets and V, the two losses compute the same objectives (Eq. 3.2-3.9).
+    They differ only in how they spend samples (TorchRL: each Q-net on its own half of the batch,
+    a second policy sample for the actor loss), so on a large batch the four losses agree to 2 %."""
+    from tensordict import TensorDict
+    n = 8192
+    torch.manual_seed(0)
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, batch_size=n))
+    actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.rand(OBS) + 0.5, cfg)
+    reference, _ = make_loss_module(actor, q, v, cfg, ACT, 0.0)
+    fused, _ = make_loss_module(actor, q, v, OmegaConf.merge(cfg, {"loss": "fused"}), ACT, 0.0)
+    stacked = reference.qvalue_network_params  # TorchRL's two Q-nets, stacked: give the fused loss the same two
+    with torch.no_grad():
+        for i, net in enumerate((fused.q1, fused.q2)):
+            for name, param in net.named_parameters():
+                param.copy_(stacked[i][("module", *name.split("."))])
+    batch = TensorDict({"observation": torch.randn(n, OBS), "action": torch.rand(n, ACT) * 2 - 1,
+                        ("next", "observation"): torch.randn(n, OBS), ("next", "reward"): torch.randn(n, 1),
+                        ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
+                        ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
+    with torch.no_grad():
+        torch.manual_seed(1)
+        a = reference(batch.clone())
+        torch.manual_seed(1)
+        b = fused(batch.clone())
+    for key in ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha"):
+        assert float(b[key]) == pytest.approx(float(a[key]), rel=0.02), key

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMPACT_CATEGORIES, PART_NAMES,
-                            PASSIVE_JOINTS, Humanoid, PhysicsOptions, joint_ranges_deg, load_model)
+                            PASSIVE_JOINTS, Humanoid, PhysicsConfig, joint_ranges_deg, load_model)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_cocontracted_joints_are_stiff_springs(model):
 
 
 def test_cocontraction_gains_are_configurable():
-    m = load_model(PhysicsOptions(cocontraction_stiffness=10.0, cocontraction_damping=1.0))
+    m = load_model(PhysicsConfig(cocontraction_stiffness=10.0, cocontraction_damping=1.0))
     h = Humanoid(m)
     np.testing.assert_allclose(m.jnt_stiffness[h.cocontracted_jnt], 10.0)
     np.testing.assert_allclose(m.dof_damping[h.cocontracted_dof], 1.0)
@@ -86,10 +86,16 @@ def test_impact_categories_partition_the_parts_except_feet():
 
 
 def test_physics_options_are_applied():
-    m = load_model(PhysicsOptions(timestep_s=0.001, contact_solref=(0.02, 1.0)))
+    m = load_model(PhysicsConfig(contact_solref=[0.02, 1.0], limit_solref=[0.008, 1.0]), timestep_s=0.001)
     assert m.opt.timestep == 0.001 and m.opt.iterations == 50
     assert m.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
     np.testing.assert_allclose(m.geom_solref[:, 0], 0.02)
+    np.testing.assert_allclose(m.jnt_solref[Humanoid(m).hinge_jnt, 0], 0.008)
+
+
+def test_a_malformed_softness_names_the_key():
+    with pytest.raises(ValueError, match="limit_solimp needs 2 numbers and|limit_solref needs 2 numbers"):
+        load_model(PhysicsConfig(limit_solref=[0.01]))
 
 
 def test_floor_has_friction_and_body_geoms_do_not(model):

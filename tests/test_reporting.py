@@ -9,10 +9,17 @@ import pytest
 
 from safefall.evaluate import evaluate
 from safefall.plots import evaluation_figures, polar_head_impact, save, seed_summary
-from safefall.rubric import CRITERIA, jitter, score_case
+from safefall.rubric import CRITERIA
 from safefall.sweeps import format_seed_table, seed_table
 
 from conftest import ROOT
+
+
+def _drawn(path: Path, min_ink: float = 0.02) -> bool:
+    """A PNG that decodes and has ink on it: at least ``min_ink`` of its pixels are not background."""
+    import matplotlib.image as mpimg
+    img = mpimg.imread(path)[..., :3]
+    return img.shape[0] > 100 and img.shape[1] > 100 and float((img.min(axis=-1) < 0.9).mean()) >= min_ink
 
 T0 = ("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
       " mass_kg: 80, arms: mid}\n")
@@ -48,52 +55,7 @@ def test_results_carry_time_series_and_the_baseline(locked_t0):
 def test_evaluation_figures_are_written(locked_t0, tmp_path):
     paths = evaluation_figures(locked_t0, tmp_path)
     assert {p.name for p in paths} == {"impacts_T0.png", "impacts_by_category.png", "torques_T0.png", "rubric.png"}
-    assert all(p.stat().st_size > 10_000 for p in paths)
-
-
-def _series(n=1000, dt=1e-3, torque=None, head=1.0, torso_v=None):
-    t = np.arange(n) * dt
-    return {"t": t, "actuator_torque": np.zeros((n, 8)) if torque is None else torque,
-            "actuator_pos": np.full((n, 8), -0.5), "actuator_vel": np.zeros((n, 8)),
-            "part_heights": np.full((n, 12), head), "torso_velocity": np.zeros((n, 3)) if torso_v is None else torso_v}
-
-
-def _case(head_hit=False, torso=False):
-    return {"head_hit": head_hit, "categories": {"torso_waist": {"hit": torso}}}
-
-
-RANGES = np.tile([-2.0, 1.0], (8, 1))
-
-
-def test_jitter_is_the_high_frequency_rms_over_peak_torque():
-    t = np.arange(1000) * 1e-3
-    peak = np.full(8, 100.0)
-    slow = 30 * np.sin(2 * np.pi * 2 * t)[:, None].repeat(8, 1)
-    fast = slow + 5.0 * np.sin(2 * np.pi * 60 * t)[:, None]  # RMS 5 / sqrt(2) = 3.5 Nm of ripple
-    assert jitter(slow, 1e-3, 15.0, peak) < 1e-3
-    assert jitter(fast, 1e-3, 15.0, peak) == pytest.approx(5.0 / np.sqrt(2) / 100.0, rel=0.02)
-
-
-def test_e4_scores_jitter():
-    t = np.arange(1000) * 1e-3
-    fast = 10 * np.sin(2 * np.pi * 60 * t)[:, None].repeat(8, 1)
-    none = np.full(12, np.nan)
-    assert score_case(_series(), _case(), none, RANGES, False)["E4"] == 3
-    assert score_case(_series(torque=fast), _case(), none, RANGES, False)["E4"] == 1
-
-
-def test_e2_e3_e6_follow_contacts_and_head_height():
-    none = np.full(12, np.nan)
-    safe = score_case(_series(head=1.0), _case(), none, RANGES, arms_side_head_hit=False)
-    low = score_case(_series(head=0.2), _case(torso=True), none, RANGES, arms_side_head_hit=True)
-    assert (safe["E2"], safe["E3"], safe["E6"]) == (3, 3, 3)
-    assert (low["E2"], low["E3"], low["E6"]) == (2, 2, 2)
-
-
-def test_e5_penalises_joints_forced_past_their_limits():
-    s = _series()
-    s["actuator_pos"][:, 0] = 1.2  # 11 deg past the upper limit of 1.0 rad
-    assert score_case(s, _case(), np.full(12, np.nan), RANGES, False)["E5"] == 1
+    assert all(_drawn(p) for p in paths)
 
 
 def test_generalisation_sweep_covers_its_grid(tmp_path):
@@ -107,27 +69,35 @@ def test_generalisation_sweep_covers_its_grid(tmp_path):
     sweep = json.loads((out / "generalise_freed.json").read_text())
     assert sweep["summary"]["falls"] == 3 * 2 * 3 == len(sweep["falls"])
     assert {f["arms"] for f in sweep["falls"]} == {"mid", "side", "back"}
+    assert all(f["head_hic15"] >= 0.0 and f["head_peak_acceleration_g"] > 0.0 for f in sweep["falls"])
     assert sweep["velocities_mps"] == pytest.approx([0.25, 0.30]) and sweep["tilts_deg"] == pytest.approx([2.5, 5.0])
     assert (out / "generalise_locked.csv").read_text().count("\n") == 19  # header + 18 falls
-    assert (out / "figures" / "generalise_freed_head_max_force_N.png").stat().st_size > 10_000
+    assert _drawn(out / "figures" / "generalise_freed_head_max_force_N.png")
 
 
 def test_polar_plot_reads_a_sweep(tmp_path):
     sweep = {"controller": "x", "arm_poses": ["mid"], "directions_deg": [0, 90, 180, 270], "velocities_mps": [0.25, 0.3],
-             "falls": [{"arms": "mid", "strength": s, "direction_index": d, "head_max_force_N": float(s + d)}
+             "falls": [{"arms": "mid", "strength": s, "direction_index": d, "head_max_force_N": float(s + 10 * d)}
                        for s in range(2) for d in range(4)]}
-    assert save(polar_head_impact(sweep), tmp_path / "p.png").stat().st_size > 10_000
+    fig = polar_head_impact(sweep)
+    mesh = fig.axes[0].collections[0]
+    np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(2, 4), [[0, 10, 20, 30], [1, 11, 21, 31]])
+    assert _drawn(save(fig, tmp_path / "p.png"))
 
 
 def test_noise_robustness_reports_mean_min_max_over_draws(make_cfg, tmp_path):
+    """Appendix A on a policy (the shipped backward controller, which reads its inputs): the
+    noise changes what it does, so the draws differ, and each figure is summarised over them."""
     from safefall.evaluate import make_controller
     from safefall.sweeps import noise_robustness
-    cfg = make_cfg("task=noise", "controller=freed", "noise.draws=2", "env.episode_s=0.3", "env.probe_steps=200",
-                   "env.probe_envs=4", f"train.probe_cache_dir={tmp_path}")
+    cfg = make_cfg("task=noise", "controller=policy", f"checkpoint={ROOT / 'controllers' / 'backward'}",
+                   "direction=backward", "noise.draws=2", "noise.fraction=0.2", "task.control_hz=100", "env.episode_s=1.0",
+                   "task.substeps=2", "env.probe_steps=200", "env.probe_envs=4", f"train.probe_cache_dir={tmp_path}")
     result = noise_robustness(cfg, make_controller(cfg))
     assert result["draws"] == 2 and len(result["cases"]) == 9
-    head = result["cases"]["T0"]["categories"]["head"]
-    assert head["max_force_N"]["min"] <= head["max_force_N"]["mean"] <= head["max_force_N"]["max"]
+    forces = [c["categories"][cat]["max_force_N"] for c in result["cases"].values() for cat in c["categories"]]
+    assert all(f["min"] <= f["mean"] <= f["max"] for f in forces)
+    assert any(f["max"] - f["min"] > 1.0 for f in forces)  # the two draws are not the same fall
 
 
 def test_seed_summary_takes_median_min_max(tmp_path):
@@ -165,14 +135,17 @@ def test_render_writes_a_video_and_a_filmstrip(make_cfg, tmp_path):
     cfg = make_cfg("task=render", "controller=freed", "env.episode_s=0.2", "task.control_hz=100", "render.fps=25",
                    "render.width=160", "render.height=120", "render.filmstrip_s=[0.0,0.1]")
     fall = evaluation_falls(cfg)[0]
-    try:
-        video, strip = render_comparison(cfg, make_controller(cfg), make_controller(
-            make_cfg("controller=locked")), fall, tmp_path)
-    except Exception as err:  # no OpenGL context on this machine
-        if "gl" in str(err).lower() or "egl" in str(err).lower():
-            pytest.skip(f"off-screen rendering unavailable: {err}")
-        raise
-    assert video.stat().st_size > 1000 and strip.stat().st_size > 5000
+    import mujoco
+    try:  # can this machine render off-screen at all? (the rest of the test must not be excused)
+        mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
+    except Exception as err:
+        pytest.skip(f"off-screen rendering (MUJOCO_GL={os.environ.get('MUJOCO_GL')}) unavailable: {err}")
+    video, strip = render_comparison(cfg, make_controller(cfg), make_controller(make_cfg("controller=locked")), fall,
+                                     tmp_path)
+    import imageio.v2 as imageio
+    frames = imageio.mimread(video)
+    assert len(frames) == 6  # 0.2 s at 25 fps, and the first frame
+    assert _drawn(strip)
 
 
 def test_notebook_executes_headless(locked_t0, tmp_path):

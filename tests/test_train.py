@@ -226,7 +226,7 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
 def test_fast_preset_changes_the_forward_falls_only_by_their_mixes(make_cfg):
     """4.1.2's ranges stay; a share of the falls is drawn on the strength diagonal and near the
     test cases' arm poses (not in the thesis)."""
-    from safefall.config import MIX_FRACTIONS
+    from safefall.falls import MIX_FRACTIONS
     fast, thesis = make_cfg("preset=fast"), make_cfg()
     assert fast.env.falls.strength_diagonal_fraction > 0 and fast.env.falls.named_arms_fraction > 0
     for key in MIX_FRACTIONS:
@@ -267,7 +267,20 @@ def _flat(tree: dict, prefix: str = "") -> dict:
     return out
 
 
-def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path):
+def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path, monkeypatch):
+    """env=gym: SAC learns from the task's own reward. Every stored Pendulum-v1 reward is
+    -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2) of its own observation and action: nothing rewrote it."""
+    import numpy as np
+
+    import safefall.train as train_module
+    captured = {}
+    make = train_module.make_replay_buffer
+
+    def capture(*args, **kwargs):
+        captured["buffer"] = make(*args, **kwargs)
+        return captured["buffer"]
+
+    monkeypatch.setattr(train_module, "make_replay_buffer", capture)
     run = tmp_path / "run"
     run.mkdir()
     cfg = make_cfg("env=gym", "env.id=Pendulum-v1", "env.probe_steps=200", "train.steps=400",
@@ -275,7 +288,12 @@ def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path):
                    "wandb.mode=disabled", "train.progress=false", f"train.probe_cache_dir={tmp_path}")
     results = train(cfg, run)
     assert results["train"]["steps"] == 400 and results["train"]["episodes"] == 2
-    assert results["recent_return"] < 0
+    data = captured["buffer"][:400]
+    obs, u = data["observation"].double(), data["action"].double().reshape(-1)
+    theta = torch.atan2(obs[:, 1], obs[:, 0])
+    expected = -(theta ** 2 + 0.1 * obs[:, 2] ** 2 + 0.001 * u.clamp(-2, 2) ** 2)
+    np.testing.assert_allclose(data["next", "reward"].double().reshape(-1).numpy(), expected.numpy(), rtol=1e-4,
+                               atol=1e-5)
 
 
 def test_multirun_on_the_submitit_local_launcher(tmp_path):
@@ -286,3 +304,57 @@ def test_multirun_on_the_submitit_local_launcher(tmp_path):
     results = sorted((tmp_path / "sweep").rglob("results.json"))
     assert len(results) == 2
     assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
+
+
+def test_the_buffer_holds_the_rewards_eq_4_1_rewrites_from_each_logged_episode(make_cfg, tmp_path, monkeypatch):
+    """A training run's replay buffer: every stored reward is r_imm,t + sum_k lambda^k r_fut,t+k /
+    sum_k lambda^k over its own episode's logged reward parts (lambda 0.98, T 20), computed here
+    term by term, and every transition of a finished episode is there."""
+    import safefall.train as train_module
+    captured = {}
+    make = train_module.make_replay_buffer
+
+    def capture(*args, **kwargs):
+        captured["buffer"] = make(*args, **kwargs)
+        return captured["buffer"]
+
+    monkeypatch.setattr(train_module, "make_replay_buffer", capture)
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=0")),
+          run)
+    buffer = captured["buffer"]
+    data = buffer[: len(buffer)]
+    traj = data["collector", "traj_ids"].reshape(-1)
+    lam, horizon = 0.98, 20
+    weights = [lam ** k for k in range(horizon + 1)]
+    episodes = traj.unique()
+    assert len(buffer) == 150 and len(episodes) == 5  # five 30-step falls, all finished
+    for ep in episodes:
+        idx = (traj == ep).nonzero().reshape(-1)
+        fut = data["next", "reward_future"][idx].reshape(-1).tolist()
+        imm = data["next", "reward_immediate"][idx].reshape(-1).tolist()
+        stored = data["next", "reward"][idx].reshape(-1)
+        assert len(idx) == 30 and bool(data["next", "done"][idx[-1]])
+        for t in range(len(idx)):
+            expected = imm[t] + sum(w * fut[t + k] for k, w in enumerate(weights) if t + k < len(fut)) / sum(weights)
+            assert float(stored[t]) == pytest.approx(expected, rel=1e-5, abs=1e-7)
+
+
+def test_a_resumed_run_matches_an_uninterrupted_one(make_cfg, tmp_path):
+    """Killed at 150 steps and resumed to 300, a run ends with the counters and the validation at
+    300 steps of the same run made in one go."""
+    args = ("train.steps=300", "train.validate_every_steps=150", "train.checkpoint_every_steps=30",
+            "train.evaluate_at_end=false")
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    whole.mkdir()
+    parts.mkdir()
+    train(make_cfg(*small(tmp_path, *args)), whole)
+    train(make_cfg(*small(tmp_path, *args[1:], "train.steps=150")), parts)
+    train(make_cfg(*small(tmp_path, *args, "resume=true")), parts)
+    a, b = load(whole / "checkpoints" / "last.pt")["state"], load(parts / "checkpoints" / "last.pt")["state"]
+    assert (a["frames"], a["updates"], a["episodes"]) == (b["frames"], b["updates"], b["episodes"]) == (300, a["updates"], 10)
+    drop = ("wall_clock_s", "elapsed_s")
+    rows = [[{k: v for k, v in r.items() if k not in drop} for r in s["curve"]] for s in (a, b)]
+    assert [r["env_steps"] for r in rows[0]] == [150, 300]
+    assert rows[0] == rows[1]

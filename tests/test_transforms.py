@@ -10,12 +10,14 @@ from torchrl.envs.utils import check_env_specs, step_mdp
 
 from safefall.env import POLICY_OBSERVATION_KEYS, FallEnv
 from safefall.falls import FallSampler
-from safefall.transforms import ActionLowPass, InputNoise, MassRandomisation, ObservationAssembly
+from safefall.actuation import MotorConfig
+from safefall.transforms import ActionLowPass, InputNoise, ObservationAssembly
 
 
 def _env(transform, n=1, control_hz=100.0, substeps=2, seed=0):
-    return TransformedEnv(FallEnv(FallSampler("forward"), n, control_hz=control_hz, substeps=substeps, seed=seed),
-                          transform)
+    # the motors' speed envelope off, so the torque reads the filtered command exactly
+    return TransformedEnv(FallEnv(FallSampler("forward"), n, control_hz=control_hz, substeps=substeps, seed=seed,
+                                  motor=MotorConfig(envelope=False)), transform)
 
 
 def _step_response(env, steps):
@@ -73,27 +75,24 @@ def test_observation_assembly_concatenates_the_thesis_inputs_in_order():
     assert env.observation_spec["observation"].shape == (1, 97)
 
 
-def test_mass_randomisation_sets_the_total_mass_in_range():
-    env = _env(MassRandomisation(70.0, 90.0), n=16, seed=1)
+def test_the_30_hz_filter_sits_inside_make_environment_at_1_khz(make_cfg):
+    """The env training and evaluation build (make_environment) filters the motor signal at
+    env.lowpass_cutoff_hz whatever the control rate: a step command at 1 kHz reaches the motors as
+    1 - (1 - a)^k with a = 1 - exp(-2 pi 30 / 1000)."""
+    from safefall.factory import make_environment
+    from safefall.falls import FixedFalls, test_cases
+    env = make_environment(make_cfg("env.motor.envelope=false").env, FixedFalls(test_cases("forward")[:1]),
+                           control_hz=1000.0, substeps=1)
+    lowpass = [t for t in env.transform if isinstance(t, ActionLowPass)]
+    assert len(lowpass) == 1 and lowpass[0].cutoff_hz == 30.0
     td = env.reset()
-    mass = td["mass"].squeeze(-1).numpy()
-    np.testing.assert_allclose(env.base_env.total_mass(), mass, rtol=1e-6)
-    assert mass.min() >= 70 and mass.max() <= 90 and np.ptp(mass) > 5
-    check_env_specs(env, seed=0)
-
-
-def test_mass_randomisation_draws_again_only_for_reset_falls():
-    env = _env(MassRandomisation(), n=2, seed=1)
-    td = env.reset()
-    before = td["mass"].clone()
-    td = env.reset(td.set("_reset", torch.tensor([[False], [True]])))
-    assert td["mass"][0] == before[0] and td["mass"][1] != before[1]
-    np.testing.assert_allclose(env.base_env.total_mass(), td["mass"].squeeze(-1).numpy(), rtol=1e-6)
-
-
-def test_mass_randomisation_rejects_a_bad_range():
-    with pytest.raises(ValueError, match="mass range"):
-        MassRandomisation(90.0, 70.0)
+    torque = []
+    for _ in range(5):
+        td = env.step(td.set("action", torch.ones(1, 8)))
+        torque.append(td["next", "actuator_torque"][0].numpy() / env.base_env.humanoid.gear)
+        td = step_mdp(td)
+    a = 1 - math.exp(-2 * math.pi * 30.0 / 1000.0)
+    np.testing.assert_allclose(np.array(torque)[:, 0], 1 - (1 - a) ** np.arange(1, 6), rtol=1e-5)
 
 
 def test_input_noise_has_two_percent_of_max_abs_std():

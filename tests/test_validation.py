@@ -3,7 +3,7 @@ shipped checkpoint (section 4.1.2 ranges, issue 5)."""
 
 import pytest
 
-from safefall.config import FallsConfig
+from safefall.falls import FallsConfig
 from safefall.validation import Score, validation_falls
 
 
@@ -107,7 +107,7 @@ def test_the_near_case_report_gives_each_case_its_share_of_head_hits(capsys, tmp
     table = json.loads((tmp_path / "near.json").read_text())["head_hit_share"]
     assert set(table["locked"]) == {"T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB"}
     assert all(v == 1.0 for v in table["locked"].values())
-    assert all(0.0 <= v <= 1.0 for v in table["policy"].values())
+    assert all(2 * v in (0.0, 1.0, 2.0) for v in table["policy"].values())  # 0, 1 or 2 of 2 copies
 
 
 def test_the_validation_report_can_score_a_mixed_run_on_the_uniform_falls(capsys, tmp_path):
@@ -119,7 +119,7 @@ def test_the_validation_report_can_score_a_mixed_run_on_the_uniform_falls(capsys
     from omegaconf import OmegaConf
 
     from conftest import ROOT
-    from safefall.config import MIX_FRACTIONS
+    from safefall.falls import MIX_FRACTIONS
     from safefall.validation import main
     reports = {}
     for name, share in (("uniform", 0.0), ("mixed", 1.0)):

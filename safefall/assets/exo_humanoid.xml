@@ -17,7 +17,11 @@
   friction and a self contact does not. Each shin carries a 0.07 m sphere at the knee joint
   (Table 2's "knee"); the torso carries the upper-waist capsule "uwaist".
 
-  Timestep, solver settings and contact softness in this file are defaults; safefall.model.load_model
+  Joint range ends are stiff (solreflimit .005 1, solimplimit .95 .99 .001): a motor at full torque
+  holds a joint within 1 deg of its range end. The head carries an accelerometer at its centre
+  (HIC15, peak head acceleration).
+
+  Timestep, solver settings, contact and joint-limit softness in this file are defaults; safefall.model.load_model
   overrides them from the configuration (conf/env/fall.yaml).
 -->
 <mujoco model="safefall_exo_humanoid">
@@ -49,7 +53,7 @@
       <default class="exo">
         <geom material="exo"/>
       </default>
-      <joint type="hinge" damping="1" stiffness="1" armature=".01" limited="true" solimplimit="0 .99 .01"/>
+      <joint type="hinge" damping="1" stiffness="1" armature=".01" limited="true" solreflimit=".005 1" solimplimit=".95 .99 .001"/>
       <default class="cocontracted">
         <joint stiffness="75" damping="2.5"/>
       </default>
@@ -83,6 +87,7 @@
           <site name="imu_torso" pos="-.07 0 0"/>
           <body name="head" pos="0 0 .19">
             <geom name="head" type="sphere" size=".09"/>
+            <site name="head_centre" pos="0 0 0"/>
           </body>
 
           <body name="upper_arm_right" pos="0 -.17 .06">
@@ -173,6 +178,7 @@
   </actuator>
 
   <sensor>
+    <accelerometer name="accel_head" site="head_centre"/>
     <accelerometer name="accel_pelvis" site="imu_pelvis"/>
     <accelerometer name="accel_torso" site="imu_torso"/>
     <accelerometer name="accel_shin_right" site="imu_shin_right"/>

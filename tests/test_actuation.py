@@ -1,0 +1,101 @@
+"""The exoskeleton's motors (safefall.actuation): torque-speed envelope, stiff range ends, delay, noise."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from safefall.actuation import MotorConfig, Motors, torque_speed_limits
+from safefall.env import FallEnv
+from safefall.falls import FixedFalls, test_cases
+from safefall.model import ACTUATED_JOINTS, Humanoid, load_model
+
+KNEE = ACTUATED_JOINTS.index("knee_right")
+HIP_Y = ACTUATED_JOINTS.index("hip_y_right")
+
+
+def test_envelope_gives_full_torque_at_stall_and_none_at_no_load_speed():
+    low, high = torque_speed_limits(np.array([0.0, 5.0, 10.0, 12.0, -5.0]), 10.0)
+    np.testing.assert_allclose(high, [1.0, 0.5, 0.0, 0.0, 1.0])  # braking a negative speed: full torque
+    np.testing.assert_allclose(low, [-1.0, -1.0, -1.0, -1.0, -0.5])
+
+
+def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: float, no_load: float = 10.0):
+    """A full-torque command on one actuated joint of a floating, weightless humanoid, through the
+    env's motor model every physics step; returns that joint's angle and speed over time."""
+    m = load_model(timestep_s=timestep)
+    m.opt.gravity[:] = 0.0
+    h = Humanoid(m)
+    d = mujoco.MjData(m)
+    d.qpos[h.actuated_qpos[joint]] = np.radians(start_deg)
+    mujoco.mj_forward(m, d)
+    motors = Motors(1, len(ACTUATED_JOINTS), no_load_speed=no_load)
+    command = np.zeros(len(ACTUATED_JOINTS))
+    command[joint] = 1.0
+    q, qd = [], []
+    for _ in range(int(round(seconds / timestep))):
+        d.ctrl[:] = motors.command(0, command, d.qvel[h.actuated_dof])
+        mujoco.mj_step(m, d)
+        q.append(d.qpos[h.actuated_qpos[joint]])
+        qd.append(d.qvel[h.actuated_dof[joint]])
+    return np.array(q), np.array(qd), m.jnt_range[h.actuated_jnt[joint]]
+
+
+@pytest.mark.parametrize("joint,start_deg", [(KNEE, -150.0), (HIP_Y, -100.0)])
+def test_full_torque_on_a_free_joint_never_exceeds_the_no_load_speed(joint, start_deg):
+    _, qd, _ = _weightless_push(joint, start_deg, 0.5, 1e-3)
+    assert np.abs(qd).max() > 5.0  # it did spin up
+    assert np.abs(qd).max() <= 10.0
+
+
+@pytest.mark.parametrize("timestep", [1e-3, 5e-3])
+def test_full_torque_into_the_knee_extension_end_holds_within_two_degrees(timestep):
+    q, _, (_, high) = _weightless_push(KNEE, -60.0, 1.0, timestep)
+    assert q.max() > high - np.radians(0.5)  # it reached the end
+    assert np.degrees(q.max() - high) < 2.0
+
+
+def _torques(env, commands):
+    td = env.reset()
+    out = []
+    for a in commands:
+        td = env.step(td.set("action", torch.as_tensor(a, dtype=torch.float32).reshape(1, -1)))
+        out.append(td["next", "actuator_torque"][0].numpy().copy())
+        td = td["next"]
+    return np.array(out)
+
+
+def test_a_delayed_step_reaches_the_motor_exactly_the_delay_later():
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, control_hz=1000.0, substeps=1,
+                  actuation_delay_ms=10.0, motor=MotorConfig(envelope=False))
+    commands = [np.zeros(8)] * 5 + [np.full(8, 0.5)] * 15
+    torque = _torques(env, commands)
+    gear = env.humanoid.gear
+    assert np.abs(torque[:15]).max() == 0.0  # sent at step 5 (t = 5 ms), not there before 15 ms
+    np.testing.assert_allclose(torque[15], 0.5 * gear)
+
+
+def test_a_delay_that_is_not_a_whole_number_of_physics_steps_is_rejected():
+    with pytest.raises(ValueError, match="actuation_delay_ms=3.*multiple of 5 ms"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, actuation_delay_ms=3.0)
+
+
+def test_output_noise_has_the_configured_share_of_peak_torque():
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, control_hz=1000.0, substeps=1, output_noise=0.1,
+                  motor=MotorConfig(envelope=False), seed=0)
+    torque = _torques(env, [np.zeros(8)] * 400) / env.humanoid.gear
+    assert torque.std() == pytest.approx(0.1, rel=0.1) and abs(torque.mean()) < 0.01
+
+
+def test_motors_keep_the_envelope_in_a_fall():
+    """A policy that slams every motor to full torque: no actuated joint moves faster than the
+    motors could drive it, apart from what impacts and gravity add (the fall's first 0.3 s, before
+    any part but the feet lands)."""
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, control_hz=1000.0, substeps=1, seed=0)
+    td = env.reset()
+    speeds = []
+    for _ in range(300):
+        td = env.step(td.set("action", torch.ones(1, 8)))
+        speeds.append(np.abs(td["next", "actuator_vel"][0].numpy()))
+        td = td["next"]
+    assert np.max(speeds) <= 10.0 + 1.0

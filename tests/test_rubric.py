@@ -1,0 +1,136 @@
+"""The computed rubric (Table 4.2, safefall.rubric), each criterion held to falls whose answer is known."""
+
+import numpy as np
+import pytest
+
+from safefall.model import PART_NAMES, default_humanoid
+from safefall.rubric import score_case
+
+DT = 1e-3
+T = np.arange(2000) * DT
+RANGES = default_humanoid().actuated_ranges  # [8, 2] rad
+HIP_Y, KNEE = 1, 2
+#: floor contacts of a gradual forward fall: feet from the start, knees at 0.5 s, hands at 0.7 s
+CONTACTS = np.full(len(PART_NAMES), np.nan)
+CONTACTS[PART_NAMES.index("foot")] = 0.0
+CONTACTS[PART_NAMES.index("knee")] = 0.5
+CONTACTS[PART_NAMES.index("hand")] = 0.7
+
+
+def _ramp(start_deg, end_deg, t0, t1):
+    """A smooth (half-cosine) move between two angles, in rad."""
+    u = np.clip((T - t0) / (t1 - t0), 0.0, 1.0)
+    return np.radians(start_deg + (end_deg - start_deg) * 0.5 * (1 - np.cos(np.pi * u)))
+
+
+def gradual_fall():
+    """Hips flex 10 -> 60 deg and knees -20 -> -100 deg over 0.8 s, ankles still; every joint far
+    from its range ends; peak speeds about 2 rad/s; the torso slows to rest by 0.9 s."""
+    q = np.tile(np.radians([-10.0, 0.0, -20.0, 0.0] * 2), (len(T), 1))
+    for side in (0, 4):
+        q[:, side + HIP_Y] = _ramp(0.0, -60.0, 0.0, 0.8)
+        q[:, side + KNEE] = _ramp(-20.0, -100.0, 0.0, 0.8)
+    qd = np.gradient(q, DT, axis=0)
+    down = np.where(T < 0.5, 2.0 * T, np.maximum(1.0 - 2.5 * (T - 0.5), 0.0))  # slowed by the knees' contact
+    torso = np.zeros((len(T), 3))
+    torso[:, 2] = -down
+    heights = np.full((len(T), len(PART_NAMES)), 0.5)
+    return {"t": T, "actuator_pos": q, "actuator_vel": qd, "part_heights": heights, "torso_velocity": torso}
+
+
+def _case(head_hit=False, torso=False):
+    return {"head_hit": head_hit, "categories": {"torso_waist": {"hit": torso}}}
+
+
+def score(series, contacts=CONTACTS, head_hit=False, torso=False, arms_side_head_hit=False):
+    return score_case(series, _case(head_hit, torso), contacts, RANGES, arms_side_head_hit)
+
+
+def test_a_gradual_fall_scores_three_on_smoothness_and_realism():
+    s = score(gradual_fall())
+    assert s["E4"] == 3 and s["E5"] == 3
+    assert s["metrics"]["e5_peak_speed_radps"] < 3.0 and s["metrics"]["e5_max_overshoot_deg"] == 0.0
+
+
+def test_a_20_hz_chatter_of_a_few_degrees_scores_e4_one():
+    s = gradual_fall()
+    s["actuator_pos"][:, KNEE] += np.radians(3.0) * np.sin(2 * np.pi * 20 * T)
+    assert score(s)["E4"] == 1
+
+
+def test_chatter_only_after_rest_scores_e4_two():
+    s = gradual_fall()
+    s["actuator_pos"][:, KNEE] += np.radians(3.0) * np.sin(2 * np.pi * 20 * T) * (T > 1.0)
+    assert score(s)["E4"] == 2
+
+
+def test_impact_ringing_is_not_jitter():
+    """A knee that rings at 15 Hz for 0.25 s after landing, as a held leg does."""
+    s = gradual_fall()
+    ring = (T >= 0.5) & (T < 0.75)
+    s["actuator_pos"][:, KNEE] += np.radians(4.0) * np.sin(2 * np.pi * 15 * (T - 0.5)) * ring * np.exp(-(T - 0.5) / 0.1)
+    assert score(s)["E4"] == 3
+
+
+def test_the_locked_baseline_hold_is_not_jitter():
+    """Real MuJoCo: the locked baseline's forward T0 at 1 kHz, whose legs ring after the knees land."""
+    from hydra import compose, initialize_config_dir
+
+    from conftest import ROOT
+    from safefall.evaluate import evaluate_controller, evaluation_falls, make_controller
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["task=evaluate", "controller=locked", "baseline=null"])
+    falls = evaluation_falls(cfg)[:1]
+    results = evaluate_controller(cfg, make_controller(cfg), falls)
+    assert results["cases"]["T0"]["rubric"]["E4"] == 3
+
+
+def test_a_joint_driven_past_its_range_end_scores_e5_one():
+    s = gradual_fall()
+    low = RANGES[HIP_Y, 0]
+    s["actuator_pos"][:, HIP_Y] = np.minimum(s["actuator_pos"][:, HIP_Y], 0.0) + _ramp(0.0, -200.0, 0.6, 1.0)
+    s["actuator_pos"][:, HIP_Y] = np.maximum(s["actuator_pos"][:, HIP_Y], low - np.radians(5.0))  # 5 deg past
+    m = score(s)
+    assert m["E5"] == 1 and m["metrics"]["e5_max_overshoot_deg"] == pytest.approx(5.0, abs=0.01)
+
+
+def test_a_joint_that_starts_at_its_range_end_and_stays_there_is_not_forcing():
+    s = gradual_fall()
+    for side in (0, 4):  # knees straight at the -2 deg extension end throughout, as in every standing start
+        s["actuator_pos"][:, side + KNEE] = RANGES[KNEE, 1]
+        s["actuator_vel"][:, side + KNEE] = 0.0
+    m = score(s)
+    assert m["E5"] == 3 and m["metrics"]["e5_near_limit_share"] == 0.0
+
+
+def test_a_joint_that_moves_to_its_range_end_scores_e5_two():
+    s = gradual_fall()
+    s["actuator_pos"][:, KNEE] = _ramp(-20.0, np.degrees(RANGES[KNEE, 1]), 0.0, 0.5)  # straightens fully
+    m = score(s)
+    assert m["E5"] == 2 and m["metrics"]["e5_near_limit_share"] > 0.5
+
+
+@pytest.mark.parametrize("speed,expected", [(10.0, 2), (20.0, 1)])
+def test_fast_and_very_fast_movements(speed, expected):
+    s = gradual_fall()
+    s["actuator_vel"][1000, KNEE] = speed
+    assert score(s)["E5"] == expected
+
+
+def test_e1_three_when_contact_stops_the_torso_one_when_it_keeps_falling():
+    slowed = gradual_fall()
+    falling = gradual_fall()
+    falling["torso_velocity"][:, 2] = -2.0 * T  # accelerates through the knees' contact
+    assert score(slowed)["E1"] == 3 and score(falling)["E1"] == 1
+
+
+def test_e2_e3_e6_reach_one_and_three():
+    s = gradual_fall()
+    safe = score(s)
+    low = gradual_fall()
+    low["part_heights"][:, PART_NAMES.index("head")] = 0.2
+    assert (safe["E2"], safe["E3"], safe["E6"]) == (3, 3, 3)
+    assert (score(low, torso=True, arms_side_head_hit=True)["E2"], score(low)["E3"],
+            score(low, arms_side_head_hit=True)["E6"]) == (2, 2, 2)
+    hit = score(s, head_hit=True)
+    assert (hit["E2"], hit["E3"], hit["E6"]) == (1, 1, 1)
