@@ -8,6 +8,7 @@ defaults:
   - task: train             # train | evaluate
   - optional preset: null   # thesis | fast
   - optional preset_direction: ${preset}_${direction}  # e.g. fast_forward: a preset's per-direction part
+  - optional env_agent: ${env}  # e.g. gym: the agent an environment kind trains best with
   - _self_
 
 hydra:

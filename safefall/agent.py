@@ -1,6 +1,15 @@
 """The SAC agent of chapter 3: actor, twin Q, state value with a Polyak target (section 3.2).
 
-Built on TorchRL's ``SACLoss`` in its value-network (v1) form. Where TorchRL and the thesis
+Two versions (``agent.version``):
+
+* ``v1``, the thesis's (Haarnoja et al. 2018a; Eq. 3.2-3.9): a state-value network V with a
+  Polyak-averaged target; the Q-nets bootstrap on V_target(s'). The default for the fall task.
+* ``v2`` (Haarnoja et al. 2018b, the textbook SAC of CleanRL, Stable-Baselines3 and TorchRL's
+  sota script): no V; the Q-nets bootstrap on their own Polyak targets,
+  y = r + gamma (min_i Q_tar,i(s', a') - alpha log pi(a'|s')), a' ~ pi(s'). The default for
+  ``env=gym`` (``conf/env_agent/gym.yaml``).
+
+Built on TorchRL's ``SACLoss`` (value network given: v1; none: v2). Where TorchRL and the thesis
 differ, the mapping is written down here:
 
 * **Entropy per actuator.** The thesis averages the action log-probability over the M actuators
@@ -9,8 +18,9 @@ differ, the mapping is written down here:
   (0 forward, -4 backward for H_min = 0 / -0.5 and M = 8); Adam is invariant to the 1/M scale of
   the gradient. In the Q and policy losses alpha multiplies the *sum* in TorchRL, so TorchRL's
   alpha is the thesis's divided by M: ``alpha_init`` is given on the thesis's scale and divided.
-* **Targets.** The value target uses the current Q-nets and policy (no Q or actor target
+* **Targets.** v1: the value target uses the current Q-nets and policy (no Q or actor target
   networks, ``delay_qvalue=False``); only the state value has a Polyak-averaged target (tau).
+  v2: the Q-nets have Polyak targets (tau), the actor none.
 * **Loss.** Mean squared error (``loss_function="l2"``), as in the thesis. TorchRL's v1 loss trains
   each of the two Q-nets on its own half of the batch.
 * **Initialisation.** Eq. 4.2 scales each first-layer weight column by the max |value| of its input
@@ -31,6 +41,7 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+SAC_VERSIONS = ("v1", "v2")
 
 
 def _clamped_exp(x: torch.Tensor) -> torch.Tensor:
@@ -66,8 +77,8 @@ def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | No
 
 
 def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any, device: str | torch.device = "cpu",
-                   obs_key: str = "observation") -> tuple[ProbabilisticActor, ValueOperator, ValueOperator]:
-    """Actor, Q-network and state-value network, 2 x 512 ReLU by default (Table 1)."""
+                   obs_key: str = "observation") -> tuple[ProbabilisticActor, ValueOperator, ValueOperator | None]:
+    """Actor, Q-network and (v1 only) state-value network, 2 x 512 ReLU by default (Table 1)."""
     obs_dim = int(input_scale.numel())
     act_dim = int(action_spec.shape[-1])
     q_scale = torch.cat([input_scale, action_spec.space.high.abs().reshape(-1).to(input_scale)])
@@ -89,7 +100,8 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
             return self.mlp(torch.cat([obs, action], -1))
 
     qvalue = ValueOperator(_QNet(), in_keys=[obs_key, "action"])
-    value = ValueOperator(_mlp(obs_dim, 1, cfg, input_scale, device), in_keys=[obs_key])
+    v1 = cfg.get("version", "v1") == "v1"
+    value = ValueOperator(_mlp(obs_dim, 1, cfg, input_scale, device), in_keys=[obs_key]) if v1 else None
     return actor, qvalue, value
 
 
@@ -100,15 +112,18 @@ def target_entropy(per_actuator: float, n_actuators: int) -> float:
 
 def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
                      min_entropy_per_actuator: float) -> tuple[SACLoss, SoftUpdate]:
-    """SAC v1 loss (Eq. 3.2-3.9) and the Polyak update of the value target (tau, Table 1):
-    TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one (``agent.loss=fused``,
-    :mod:`safefall.fused_sac`) on the same networks."""
+    """The SAC loss (v1: Eq. 3.2-3.9; v2 without V, ``agent.version``) and the Polyak update of its
+    targets (tau, Table 1): TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one
+    (``agent.loss=fused``, :mod:`safefall.fused_sac`) on the same networks."""
+    v2 = cfg.get("version", "v1") == "v2"
+    if v2 != (value is None):
+        raise ValueError("SAC v1 needs the state-value network and v2 none: build both with the same agent.version")
     if cfg.get("loss", "torchrl") == "fused":
         from safefall.fused_sac import FusedSACLoss, FusedSoftUpdate
 
         q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]
-        loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, value.module,
+        loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
                             alpha_init=float(cfg.alpha_init) / n_actuators,
                             target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
                             gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high)
@@ -117,20 +132,32 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",
         alpha_init=float(cfg.alpha_init) / n_actuators,
         target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
-        delay_actor=False, delay_qvalue=False, delay_value=True,
+        delay_actor=False, delay_qvalue=v2, delay_value=not v2,
     )
     loss.make_value_estimator(gamma=float(cfg.gamma))
     return loss, SoftUpdate(loss, tau=float(cfg.tau))
 
 
 def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:
-    """One Adam over all networks (lr 1e-4) and log alpha (3e-4): one step call per update.
+    """One Adam over all networks and log alpha, one step call per update: the actor at
+    ``agent.lr`` (1e-4, Table 1), the critics (Q, and V in v1) at ``agent.critic_lr`` (the same by
+    default), alpha at ``agent.alpha_lr`` (3e-4).
 
     The fused kernel does the same arithmetic as the default loop in one call per step
     (0.8 instead of 1.9 ms for the 2 x 512 networks on this machine)."""
-    nets = [p for n, p in loss.named_parameters() if n != "log_alpha"]
-    return torch.optim.Adam([{"params": nets, "lr": float(cfg.lr)},
+    actor_ids = {id(p) for p in _actor_parameters(loss)}
+    actor = [p for n, p in loss.named_parameters() if id(p) in actor_ids]
+    critics = [p for n, p in loss.named_parameters() if n != "log_alpha" and id(p) not in actor_ids]
+    critic_lr = cfg.get("critic_lr") or cfg.lr
+    return torch.optim.Adam([{"params": actor, "lr": float(cfg.lr)}, {"params": critics, "lr": float(critic_lr)},
                              {"params": [loss.log_alpha], "lr": float(cfg.alpha_lr)}], fused=True)
+
+
+def _actor_parameters(loss) -> list[torch.nn.Parameter]:
+    """The policy's trainable parameters inside either loss module."""
+    if hasattr(loss, "actor_net"):  # the fused loss
+        return list(loss.actor_net.parameters())
+    return [p for n, p in loss.named_parameters() if n.startswith("actor_network_params")]
 
 
 class PolicyAverage:

@@ -15,6 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.actuation import MotorConfig
+from safefall.agent import SAC_VERSIONS
 from safefall.falls import DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.reward import RewardWeights
@@ -87,7 +88,9 @@ class AgentConfig:
     """SAC, Appendix C Table 1."""
     hidden_layers: int = 2  # hidden layers of every network
     hidden_units: int = 512  # units per hidden layer (ReLU)
-    lr: float = 1e-4  # policy, action-value and state-value learning rate
+    version: str = "v1"  # v1: the thesis's SAC with a state-value network; v2: target Q-nets, no V (Haarnoja 2018b); env=gym defaults to v2
+    lr: float = 1e-4  # policy learning rate (and the critics', unless critic_lr)
+    critic_lr: Optional[float] = None  # Q- and state-value learning rate; None = lr (Table 1: one rate for all)
     alpha_lr: float = 3e-4  # entropy weight learning rate
     alpha_init: float = 1.0  # initial entropy weight, on the thesis's per-actuator scale
     gamma: float = 0.99  # Bellman discount
@@ -254,6 +257,9 @@ def validate(cfg: Any) -> None:
     choice("task.name", cfg.task.name, TASKS)
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
     choice("agent.loss", cfg.agent.loss, ("torchrl", "fused"))
+    choice("agent.version", cfg.agent.version, SAC_VERSIONS)
+    if cfg.agent.critic_lr is not None:
+        positive("agent.critic_lr", cfg.agent.critic_lr)
     a, t = cfg.agent, cfg.train
     for key in ("hidden_layers", "hidden_units", "lr", "alpha_lr", "alpha_init", "buffer_size", "batch_size"):
         positive(f"agent.{key}", a[key])

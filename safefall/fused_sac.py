@@ -1,4 +1,4 @@
-"""SAC v1 (Eq. 3.2-3.9) as one fused TorchRL ``LossModule``: ``agent.loss=fused``.
+"""SAC (v1: Eq. 3.2-3.9; v2: without V) as one fused TorchRL ``LossModule``: ``agent.loss=fused``.
 
 TorchRL's ``SACLoss`` (``agent.loss=torchrl``, the default and the reference) spends about a third
 of an update on functional-parameter and TensorDict plumbing: it evaluates the actor twice, runs
@@ -35,15 +35,21 @@ from torchrl.objectives import LossModule
 
 
 class FusedSACLoss(LossModule):
-    """Actor, two Q-nets, V and its Polyak target; ``forward`` returns the four losses."""
+    """Actor, two Q-nets and, in v1, V and its Polyak target (in v2, ``value_net=None``, the
+    Q-nets' own Polyak targets); ``forward`` returns the losses."""
 
-    def __init__(self, actor_net: nn.Module, q1: nn.Module, q2: nn.Module, value_net: nn.Module, *, alpha_init: float,
-                 target_entropy: float, gamma: float, action_low: torch.Tensor, action_high: torch.Tensor):
+    def __init__(self, actor_net: nn.Module, q1: nn.Module, q2: nn.Module, value_net: nn.Module | None, *,
+                 alpha_init: float, target_entropy: float, gamma: float, action_low: torch.Tensor,
+                 action_high: torch.Tensor):
         super().__init__()
         self.actor_net = actor_net  # obs -> (loc, scale), shared with the policy module
         self.q1, self.q2 = q1, q2  # twin critics (obs, action) -> Q, independently initialised
         self.value = value_net
-        self.value_target = copy.deepcopy(value_net).requires_grad_(False)
+        if value_net is None:  # v2: the critics bootstrap on their own Polyak targets
+            self.q1_target = copy.deepcopy(q1).requires_grad_(False)
+            self.q2_target = copy.deepcopy(q2).requires_grad_(False)
+        else:
+            self.value_target = copy.deepcopy(value_net).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(alpha_init)))
         self.target_entropy = float(target_entropy)
         self.gamma = float(gamma)
@@ -69,15 +75,26 @@ class FusedSACLoss(LossModule):
         reward = batch["next", "reward"].squeeze(-1)
         not_terminated = (~batch["next", "terminated"]).squeeze(-1).to(obs.dtype)
         alpha = self.log_alpha.exp()
-        with torch.no_grad():  # Eq. 3.4: bootstrap on the Polyak-averaged state value
-            q_target = reward + self.gamma * not_terminated * self.value_target(batch["next", "observation"]).squeeze(-1)
-        # mean squared errors as TorchRL reports them (Adam makes the constant factor irrelevant)
-        loss_q = 0.5 * (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
-                        + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean())
+        next_obs = batch["next", "observation"]
+        with torch.no_grad():
+            if self.value is None:  # v2: y = r + gamma (min Q_tar(s', a') - alpha log pi(a'|s'))
+                next_action, next_log_prob = self.sample(next_obs)
+                next_q = torch.min(self.q1_target(next_obs, next_action), self.q2_target(next_obs, next_action))
+                bootstrap = next_q.squeeze(-1) - alpha * next_log_prob
+            else:  # Eq. 3.4: bootstrap on the Polyak-averaged state value
+                bootstrap = self.value_target(next_obs).squeeze(-1)
+            q_target = reward + self.gamma * not_terminated * bootstrap
+        # mean squared errors on TorchRL's scale (v1 halves their sum, v2 sums them; Adam makes the
+        # constant factor irrelevant)
+        loss_q = (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
+                  + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
         new_action, log_prob = self.sample(obs)
         min_q = self._min_q_frozen(obs, new_action)
-        v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
-        loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
+        if self.value is None:
+            loss_v = torch.zeros((), device=obs.device)
+        else:
+            v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
+            loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
         loss_actor = (alpha.detach() * log_prob - min_q).mean()  # Eq. 3.8
         loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()  # Eq. 3.9
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_value": loss_v,
@@ -86,10 +103,13 @@ class FusedSACLoss(LossModule):
 
 
 class FusedSoftUpdate:
-    """Polyak update of the state-value target, V_tar <- (1 - tau) V_tar + tau V (Table 1's tau)."""
+    """Polyak update of the targets, target <- (1 - tau) target + tau net (Table 1's tau): the state
+    value's in v1, the two Q-nets' in v2."""
 
     def __init__(self, loss: FusedSACLoss, tau: float):
-        self.pairs = list(zip(loss.value.parameters(), loss.value_target.parameters()))
+        nets = ([(loss.q1, loss.q1_target), (loss.q2, loss.q2_target)] if loss.value is None
+                else [(loss.value, loss.value_target)])
+        self.pairs = [pair for net, target in nets for pair in zip(net.parameters(), target.parameters())]
         self.tau = float(tau)
 
     @torch.no_grad()

@@ -60,7 +60,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     else:
         env = make_gym_environment(cfg.env, seed=cfg.seed)
         input_scale = gym_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
-        min_entropy = -1.0  # SAC's usual target, -1 per action dimension
+        min_entropy = float(cfg.direction.min_entropy)  # -1 per action dimension by default (conf/env_agent/gym.yaml)
     action_spec = env.action_spec_unbatched
     actor, qvalue, value = make_sac_agent(action_spec, input_scale, cfg.agent, device)
     loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy)
@@ -206,7 +206,8 @@ def evaluate_gym(env, actor, episodes: int, device) -> float:
     return float(np.mean(returns))
 
 
-LOGGED = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha", "alpha", "entropy")
+LOSSES = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
+LOGGED = (*LOSSES, "alpha", "entropy")
 
 
 def make_update(loss, optimizer, target_update, compile: bool = False):
@@ -216,8 +217,8 @@ def make_update(loss, optimizer, target_update, compile: bool = False):
     ``torch.compile`` (as TorchRL's sota SAC does); the optimiser stays eager (fused Adam)."""
     def forward_backward(batch: TensorDictBase) -> TensorDictBase:
         out = loss(batch)
-        (out["loss_actor"] + out["loss_qvalue"] + out["loss_value"] + out["loss_alpha"]).backward()
-        return out.select(*LOGGED).detach()
+        sum(out[k] for k in LOSSES if k in out.keys()).backward()  # v2 has no loss_value
+        return out.select(*LOGGED, strict=False).detach()
 
     step = torch.compile(forward_backward) if compile else forward_backward
 
@@ -226,7 +227,7 @@ def make_update(loss, optimizer, target_update, compile: bool = False):
         out = step(batch)
         optimizer.step()
         target_update.step()
-        return {k: float(out[k]) for k in LOGGED}
+        return {k: float(out[k]) for k in LOGGED if k in out.keys()}
 
     return update
 

@@ -86,14 +86,16 @@ def test_fused_updates_lower_the_critic_loss_on_a_fixed_batch():
     assert last < 0.5 * first
 
 
-def test_fused_and_torchrl_losses_agree_on_one_batch():
-    """On the same actor, Q-nets and V, the two losses compute the same objectives (Eq. 3.2-3.9).
-    They differ only in how they spend samples (TorchRL: each Q-net on its own half of the batch,
-    a second policy sample for the actor loss), so on a large batch the four losses agree to 2 %."""
+@pytest.mark.parametrize("version", ["v1", "v2"])
+def test_fused_and_torchrl_losses_agree_on_one_batch(version):
+    """On the same actor, Q-nets (and V, in v1) the two losses compute the same objectives (v1:
+    Eq. 3.2-3.9; v2: Haarnoja 2018b). They differ only in how they spend samples (TorchRL's v1: each
+    Q-net on its own half of the batch, a second policy sample for the actor loss), so on a large
+    batch every loss agrees to 2 %."""
     from tensordict import TensorDict
     n = 8192
     torch.manual_seed(0)
-    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, batch_size=n))
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, batch_size=n, version=version))
     actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.rand(OBS) + 0.5, cfg)
     reference, _ = make_loss_module(actor, q, v, cfg, ACT, 0.0)
     fused, _ = make_loss_module(actor, q, v, OmegaConf.merge(cfg, {"loss": "fused"}), ACT, 0.0)
@@ -102,6 +104,9 @@ def test_fused_and_torchrl_losses_agree_on_one_batch():
         for i, net in enumerate((fused.q1, fused.q2)):
             for name, param in net.named_parameters():
                 param.copy_(stacked[i][("module", *name.split("."))])
+        if version == "v2":  # and the same targets (at the start, copies of the Q-nets)
+            fused.q1_target.load_state_dict(fused.q1.state_dict())
+            fused.q2_target.load_state_dict(fused.q2.state_dict())
     batch = TensorDict({"observation": torch.randn(n, OBS), "action": torch.rand(n, ACT) * 2 - 1,
                         ("next", "observation"): torch.randn(n, OBS), ("next", "reward"): torch.randn(n, 1),
                         ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
@@ -111,5 +116,39 @@ def test_fused_and_torchrl_losses_agree_on_one_batch():
         a = reference(batch.clone())
         torch.manual_seed(1)
         b = fused(batch.clone())
-    for key in ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha"):
+    keys = ("loss_actor", "loss_qvalue", "loss_alpha") + (("loss_value",) if version == "v1" else ())
+    for key in keys:
         assert float(b[key]) == pytest.approx(float(a[key]), rel=0.02), key
+
+
+def test_v2_bootstraps_on_the_target_q_nets_and_not_past_termination():
+    _, loss, target, _ = _fused(version="v2")
+    assert loss.value is None and not hasattr(loss, "value_target")
+    batch = _batch(terminated=True)
+    with torch.no_grad():
+        loss.q1_target.mlp[-1].bias.add_(1000.0)  # a huge target would dominate a bootstrapped target
+        q1 = loss.q1(batch["observation"], batch["action"]).squeeze(-1)
+        q2 = loss.q2(batch["observation"], batch["action"]).squeeze(-1)
+        r = batch["next", "reward"].squeeze(-1)
+        expected = ((q1 - r) ** 2).mean() + ((q2 - r) ** 2).mean()  # TorchRL's v2 scale: the sum
+        assert torch.allclose(loss(batch)["loss_qvalue"], expected, rtol=1e-5)
+    before = [t.clone() for t in loss.q1_target.parameters()]
+    with torch.no_grad():
+        for p in loss.q1.parameters():
+            p.add_(1.0)
+    target.step()
+    for t, b, p in zip(loss.q1_target.parameters(), before, loss.q1.parameters()):
+        assert torch.allclose(t, b + 0.01 * (p - b))
+
+
+@pytest.mark.parametrize("kind", ["torchrl", "fused"])
+def test_the_actor_and_the_critics_learn_at_their_own_rates(kind):
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16, loss=kind, lr=3e-4, critic_lr=1e-3, version="v2"))
+    actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
+    loss, _ = make_loss_module(actor, q, v, cfg, ACT, 0.0)
+    opt = make_optimizer(loss, cfg)
+    lrs = [g["lr"] for g in opt.param_groups]
+    sizes = [sum(p.numel() for p in g["params"]) for g in opt.param_groups]
+    actor_size = sum(p.numel() for p in actor.parameters())
+    assert lrs == [3e-4, 1e-3, 3e-4] and sizes[0] == actor_size and sizes[2] == 1
+    assert sizes[1] == sum(p.numel() for n, p in loss.named_parameters() if n != "log_alpha") - actor_size

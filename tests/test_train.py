@@ -358,3 +358,34 @@ def test_a_resumed_run_matches_an_uninterrupted_one(make_cfg, tmp_path):
     rows = [[{k: v for k, v in r.items() if k not in drop} for r in s["curve"]] for s in (a, b)]
     assert [r["env_steps"] for r in rows[0]] == [150, 300]
     assert rows[0] == rows[1]
+
+
+def test_env_gym_defaults_to_the_textbook_sac(make_cfg):
+    """conf/env_agent/gym.yaml: SAC v2 with CleanRL's hyperparameters for Gymnasium tasks; the fall
+    task keeps the thesis's v1 and Table 1."""
+    gym, fall = make_cfg("env=gym"), make_cfg()
+    assert (gym.agent.version, gym.agent.lr, gym.agent.critic_lr, gym.agent.batch_size, gym.agent.tau,
+            gym.agent.hidden_units, gym.agent.input_scaled_init) == ("v2", 3e-4, 1e-3, 256, 0.005, 256, False)
+    assert (fall.agent.version, fall.agent.lr, fall.agent.critic_lr, fall.agent.batch_size) == ("v1", 1e-4, None, 128)
+    assert gym.direction.min_entropy == -1.0 and fall.direction.min_entropy == 0.0
+    validate(gym)
+
+
+def test_min_entropy_is_honoured_on_a_gymnasium_task(make_cfg, tmp_path, monkeypatch):
+    """direction.min_entropy=-0.5 with env=gym sets the target entropy (it used to be ignored)."""
+    import safefall.train as train_module
+    captured = {}
+    make = train_module.make_loss_module
+
+    def capture(*args, **kwargs):
+        captured["loss"], target = make(*args, **kwargs)
+        return captured["loss"], target
+
+    monkeypatch.setattr(train_module, "make_loss_module", capture)
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg("env=gym", "env.id=Pendulum-v1", "env.probe_steps=200", "train.steps=210",
+                   "train.init_random_steps=200", "agent.hidden_units=16", "agent.batch_size=16",
+                   "direction.min_entropy=-0.5", "wandb.mode=disabled", "train.progress=false",
+                   f"train.probe_cache_dir={tmp_path}"), run)
+    assert float(captured["loss"].target_entropy) == pytest.approx(-0.5)  # one action dimension
