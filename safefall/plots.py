@@ -15,7 +15,7 @@ writes PNGs. The controller is drawn in orange, the baseline in blue, as in the 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import matplotlib.pyplot as plt  # headless machines fall back to the Agg backend by themselves
 import numpy as np

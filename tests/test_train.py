@@ -26,6 +26,26 @@ def small(tmp_path, *extra):
     return SMALL + [f"train.probe_cache_dir={tmp_path / 'cache'}", *extra]
 
 
+@pytest.fixture
+def keep_built(monkeypatch):
+    """``keep_built("make_replay_buffer")``: safefall.train's factory of that name keeps what it
+    builds in the returned dict, so a test can look inside a training run."""
+    import safefall.train as train_module
+    built = {}
+
+    def keep(name: str) -> dict:
+        make = getattr(train_module, name)
+
+        def wrapped(*args, **kwargs):
+            built[name] = make(*args, **kwargs)
+            return built[name]
+
+        monkeypatch.setattr(train_module, name, wrapped)
+        return built
+
+    return keep
+
+
 def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
     cfg = make_cfg(*small(tmp_path, "train.steps=300", "train.checkpoint_every_steps=90"))
     run = tmp_path / "run"
@@ -267,20 +287,12 @@ def _flat(tree: dict, prefix: str = "") -> dict:
     return out
 
 
-def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path, monkeypatch):
+def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path, keep_built):
     """env=gym: SAC learns from the task's own reward. Every stored Pendulum-v1 reward is
     -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2) of its own observation and action: nothing rewrote it."""
     import numpy as np
 
-    import safefall.train as train_module
-    captured = {}
-    make = train_module.make_replay_buffer
-
-    def capture(*args, **kwargs):
-        captured["buffer"] = make(*args, **kwargs)
-        return captured["buffer"]
-
-    monkeypatch.setattr(train_module, "make_replay_buffer", capture)
+    built = keep_built("make_replay_buffer")
     run = tmp_path / "run"
     run.mkdir()
     cfg = make_cfg("env=gym", "env.id=Pendulum-v1", "env.probe_steps=200", "train.steps=400",
@@ -288,7 +300,7 @@ def test_gymnasium_task_trains_without_rewriting(make_cfg, tmp_path, monkeypatch
                    "wandb.mode=disabled", "train.progress=false", f"train.probe_cache_dir={tmp_path}")
     results = train(cfg, run)
     assert results["train"]["steps"] == 400 and results["train"]["episodes"] == 2
-    data = captured["buffer"][:400]
+    data = built["make_replay_buffer"][:400]
     obs, u = data["observation"].double(), data["action"].double().reshape(-1)
     theta = torch.atan2(obs[:, 1], obs[:, 0])
     expected = -(theta ** 2 + 0.1 * obs[:, 2] ** 2 + 0.001 * u.clamp(-2, 2) ** 2)
@@ -306,24 +318,16 @@ def test_multirun_on_the_submitit_local_launcher(tmp_path):
     assert {json.loads(p.read_text())["direction"] for p in results} == {"forward", "backward"}
 
 
-def test_the_buffer_holds_the_rewards_eq_4_1_rewrites_from_each_logged_episode(make_cfg, tmp_path, monkeypatch):
+def test_the_buffer_holds_the_rewards_eq_4_1_rewrites_from_each_logged_episode(make_cfg, tmp_path, keep_built):
     """A training run's replay buffer: every stored reward is r_imm,t + sum_k lambda^k r_fut,t+k /
     sum_k lambda^k over its own episode's logged reward parts (lambda 0.98, T 20), computed here
     term by term, and every transition of a finished episode is there."""
-    import safefall.train as train_module
-    captured = {}
-    make = train_module.make_replay_buffer
-
-    def capture(*args, **kwargs):
-        captured["buffer"] = make(*args, **kwargs)
-        return captured["buffer"]
-
-    monkeypatch.setattr(train_module, "make_replay_buffer", capture)
+    built = keep_built("make_replay_buffer")
     run = tmp_path / "run"
     run.mkdir()
     train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=0")),
           run)
-    buffer = captured["buffer"]
+    buffer = built["make_replay_buffer"]
     data = buffer[: len(buffer)]
     traj = data["collector", "traj_ids"].reshape(-1)
     lam, horizon = 0.98, 20
@@ -371,21 +375,14 @@ def test_env_gym_defaults_to_the_textbook_sac(make_cfg):
     validate(gym)
 
 
-def test_min_entropy_is_honoured_on_a_gymnasium_task(make_cfg, tmp_path, monkeypatch):
+def test_min_entropy_is_honoured_on_a_gymnasium_task(make_cfg, tmp_path, keep_built):
     """direction.min_entropy=-0.5 with env=gym sets the target entropy (it used to be ignored)."""
-    import safefall.train as train_module
-    captured = {}
-    make = train_module.make_loss_module
-
-    def capture(*args, **kwargs):
-        captured["loss"], target = make(*args, **kwargs)
-        return captured["loss"], target
-
-    monkeypatch.setattr(train_module, "make_loss_module", capture)
+    built = keep_built("make_loss_module")
     run = tmp_path / "run"
     run.mkdir()
     train(make_cfg("env=gym", "env.id=Pendulum-v1", "env.probe_steps=200", "train.steps=210",
                    "train.init_random_steps=200", "agent.hidden_units=16", "agent.batch_size=16",
                    "direction.min_entropy=-0.5", "wandb.mode=disabled", "train.progress=false",
                    f"train.probe_cache_dir={tmp_path}"), run)
-    assert float(captured["loss"].target_entropy) == pytest.approx(-0.5)  # one action dimension
+    loss, _ = built["make_loss_module"]
+    assert float(loss.target_entropy) == pytest.approx(-0.5)  # one action dimension
