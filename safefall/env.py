@@ -120,6 +120,7 @@ class FallEnv(EnvBase):
         output_noise: float = 0.0,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
+        record_head_acceleration: bool = True,
         seed: int | None = None,
         device: str | torch.device = "cpu",
     ):
@@ -165,7 +166,10 @@ class FallEnv(EnvBase):
                              no_load_speed=float(motor.no_load_speed_radps),
                              delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
                              rng=self.rng)
-        self.impacts = ImpactRecorder(n, contact_force_threshold_n, self.max_steps * self.substeps, self.timestep)
+        # the head's acceleration trace (HIC15) only where a fall is scored: training never reads it
+        self.record_head = bool(record_head_acceleration)
+        self.impacts = ImpactRecorder(n, contact_force_threshold_n,
+                                      self.max_steps * self.substeps if self.record_head else 0, self.timestep)
         self.current_falls: list[FallSpec | None] = [None] * n
         self._mass = np.zeros(n)
         self._step_count = np.zeros(n, dtype=np.int64)
@@ -318,7 +322,8 @@ class FallEnv(EnvBase):
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
-            self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
+            if self.record_head:
+                self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
         warning = d.warning
         if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():

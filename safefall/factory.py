@@ -23,7 +23,8 @@ from safefall.transforms import ActionLowPass, EpisodeSums, InputNoise, Observat
 def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = None,
                      control_hz: float | None = None, substeps: int | None = None,
                      actuation: str = "motors", locked_stiffness: float = HOLD_STIFFNESS,
-                     locked_damping: float = HOLD_DAMPING, episode_sums: bool = False, seed: int | None = None,
+                     locked_damping: float = HOLD_DAMPING, episode_sums: bool = False,
+                     record_head_acceleration: bool = True, seed: int | None = None,
                      input_scale: torch.Tensor | None = None, device: str = "cpu") -> TransformedEnv:
     """The fall env with the thesis's transforms: the action low-pass filter, observation
     assembly and, if ``env.input_noise > 0``, input noise (scaled by ``input_scale``, measured
@@ -45,6 +46,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         output_noise=float(env_cfg.get("output_noise", 0.0)),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
+        record_head_acceleration=record_head_acceleration,
         seed=seed, device=device,
     )
     keys = policy_observation_keys(bool(env_cfg.observe_arms))

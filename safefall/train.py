@@ -54,7 +54,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     # ---- environment and agent ------------------------------------------------------------
     if fall:
         sampler = fall_sampler(cfg.direction.name, cfg.env)
-        env = make_environment(cfg.env, sampler, episode_sums=True, seed=cfg.seed)
+        env = make_environment(cfg.env, sampler, episode_sums=True, record_head_acceleration=False, seed=cfg.seed)
         input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)
     else:
