@@ -20,9 +20,9 @@ import torch
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-from safefall.env import FallEnv
-from safefall.falls import FixedFalls, test_cases
-from safefall.transforms import ActionLowPass, ObservationAssembly
+from safefall.simulation.env import FallEnv
+from safefall.simulation.falls import FixedFalls, test_cases
+from safefall.simulation.transforms import ActionLowPass, ObservationAssembly
 
 
 def time_env(env, steps: int) -> float:

@@ -18,10 +18,10 @@ import torch
 from hydra import compose, initialize_config_dir
 from torchrl.data import Bounded
 
-from safefall.agent import make_sac_agent
+from safefall.learning.agent import make_sac_agent
 from safefall.config import register_configs
-from safefall.evaluate import make_controller, policy_controller, run_falls
-from safefall.sweeps import run_sweep, sweep_falls
+from safefall.reporting.evaluate import make_controller, policy_controller, run_falls
+from safefall.reporting.sweeps import run_sweep, sweep_falls
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

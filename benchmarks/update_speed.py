@@ -3,9 +3,9 @@
     python benchmarks/update_speed.py [--units 512 256] [--updates 200] [--threads 2]
 
 "safefall" (``agent.loss=torchrl``), "fused" (``agent.loss=fused``) and, with ``--compile``,
-"compiled" (``agent.compile=true``) are exactly what ``safefall.train`` does per update: sample a
+"compiled" (``agent.compile=true``) are exactly what ``safefall.learning.train`` does per update: sample a
 batch from the replay buffer (TorchRL ``ReplayBuffer``), the loss forward (``SACLoss`` v1, or
-``safefall/fused_sac.py``), one backward, one Adam step, the Polyak update. "bare" is the same SAC
+``safefall/learning/fused_sac.py``), one backward, one Adam step, the Polyak update. "bare" is the same SAC
 v1 update written in plain PyTorch on the same networks (the actor, two Q-nets, value and value
 target as ``nn.Module``s), the same batch size and optimiser, sampling by indexing preallocated
 tensors, the same fused Adam. Each ratio is a time over bare's: the framework's overhead.
@@ -24,10 +24,10 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.data import Bounded
 
-from safefall.agent import LOG_STD_MAX, LOG_STD_MIN, make_loss_module, make_optimizer, make_sac_agent
+from safefall.learning.agent import LOG_STD_MAX, LOG_STD_MIN, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import AgentConfig
-from safefall.replay import make_replay_buffer
-from safefall.train import make_update
+from safefall.learning.replay import make_replay_buffer
+from safefall.learning.train import make_update
 
 OBS, ACT = 97, 8
 

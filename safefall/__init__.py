@@ -1,4 +1,8 @@
-"""safefall: learning safe-fall controllers for lower-limb exoskeletons (see README.md)."""
+"""safefall: learning safe-fall controllers for lower-limb exoskeletons (see README.md).
+
+The public API (``safefall.api``): ``make_env``, ``test_cases``, ``load_controller``,
+``evaluate``; and the Gymnasium env ``gymnasium.make("safefall/ExoFall-v0")``, registered here.
+"""
 
 import os
 
@@ -8,6 +12,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from safefall import _compat  # noqa: E402,F401  (dependency work-arounds, applied once)
 
-from safefall.api import make_env  # noqa: E402
+from safefall.api import evaluate, load_controller, make_env, test_cases  # noqa: E402
+from safefall.gym_env import register as _register_gym  # noqa: E402
 
-__all__ = ["make_env"]
+_register_gym()
+
+__all__ = ["evaluate", "load_controller", "make_env", "test_cases"]

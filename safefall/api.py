@@ -1,14 +1,35 @@
-"""safefall's Python entry points: the fall task as a TorchRL env, without Hydra."""
+"""safefall's Python entry points, without Hydra: the fall task, its test cases, a shipped
+controller and the thesis's evaluation (section 4.2).
+
+    import safefall
+    env = safefall.make_env("forward", num_envs=4)            # training's TorchRL env
+    policy = safefall.load_controller("controllers/forward")  # a TorchRL policy, mean action
+    results = safefall.evaluate(policy, "forward")            # the results.json dict
+    print(results["summary"]["head_hits"])
+
+A Gymnasium version of the task is registered on import as ``safefall/ExoFall-v0``
+(:mod:`safefall.gym_env`).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, ProbabilisticTensorDictModule, TensorDictModuleBase
 from torchrl.envs import TransformedEnv
 
-from safefall.config import EnvConfig, fall_sampler
-from safefall.factory import make_environment
+from safefall.config import ControllerConfig, EnvConfig, TaskConfig, as_dataclass, fall_sampler
+from safefall.learning.factory import make_environment
+from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec, load_falls
+from safefall.simulation.falls import test_cases as _test_cases
+
+#: what ``evaluate`` accepts as a policy: a TorchRL module (or any callable TensorDict ->
+#: TensorDict that writes ``"action"`` from ``"observation"``), a controller folder or policy.pt
+#: path, or the name of a baseline
+PolicyLike = Callable[[TensorDictBase], TensorDictBase] | str | Path
 
 
 def env_config(**overrides: Any):
@@ -24,6 +45,11 @@ def env_config(**overrides: Any):
     return cfg
 
 
+def _check_direction(direction: str) -> None:
+    if direction not in DIRECTIONS:
+        raise ValueError(f"unknown direction {direction!r}; valid choices: {list(DIRECTIONS)}")
+
+
 def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 100.0, seed: int | None = None,
              **overrides: Any) -> TransformedEnv:
     """The transformed env training uses: ``num_envs`` falls of ``direction`` drawn from the training
@@ -32,7 +58,94 @@ def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 
 
     ``control_hz`` keeps the training physics step (5 ms) or a finer one (1 ms at 1 kHz, the test
     rate). ``overrides`` are ``env.*`` keys (``env_config``)."""
+    _check_direction(direction)
     cfg = env_config(**overrides)
     substeps = max(1, round(cfg.control_hz * cfg.substeps / control_hz))
     return make_environment(cfg, fall_sampler(direction, cfg), num_envs=num_envs, control_hz=control_hz,
                             substeps=substeps, seed=seed)
+
+
+def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
+    """The nine test cases of section 4.2 (T0, T_M-, T_M+, T_F-, T_F+, T_L, T_R, T_AS, T_AB) as
+    ``FallSpec``s, for the training ranges of ``env.falls`` (``overrides``, as in ``make_env``)."""
+    _check_direction(direction)
+    return _test_cases(direction, as_dataclass(FallsConfig, env_config(**overrides).falls))
+
+
+test_cases.__test__ = False  # a library function, not a pytest test
+
+
+def load_controller(path: str | Path, device: str = "cpu") -> ProbabilisticTensorDictModule:
+    """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
+    policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
+    (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
+
+    Loaded with ``torch.load(..., weights_only=True)``; a missing or foreign file raises
+    ``CheckpointError``. The env configuration it was trained in rides along as ``.env_config``
+    (None without a ``config.yaml``), and ``evaluate`` uses it."""
+    from safefall.reporting.evaluate import load_actor
+
+    actor, env_cfg = load_actor(path, device)
+    for module in actor.modules():
+        if isinstance(module, ProbabilisticTensorDictModule):
+            module.default_interaction_type = InteractionType.DETERMINISTIC
+    actor.env_config = env_cfg
+    return actor.eval()
+
+
+def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[FallSpec] | str | Path | None = None, *,
+             control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
+             **overrides: Any) -> dict[str, Any]:
+    """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
+    ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
+    task=evaluate`` does: impacts per Table 2 part, head HIC15, the computed rubric E1-E6.
+
+    Returns the results.json dictionary (``results["cases"]["T0"]["head_hit"]``,
+    ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
+    your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
+    locked joints on the same falls under ``"baseline"``. ``overrides`` are ``env.*`` keys for a
+    policy that brings no env configuration of its own."""
+    from safefall.reporting import evaluate as ev
+
+    _check_direction(direction)
+    cfg = OmegaConf.create({"env": env_config(**overrides), "task": OmegaConf.structured(TaskConfig(name="evaluate")),
+                            "direction": {"name": direction}, "seed": int(seed), "device": device,
+                            "controller": OmegaConf.structured(ControllerConfig(name="policy")),
+                            "baseline": baseline, "cases": None})
+    cfg.task.control_hz = float(control_hz)
+    cfg.task.substeps = 1
+    if isinstance(policy, (str, Path)) and str(policy) in ("locked", "freed"):
+        cfg.controller.name = str(policy)
+        controller = ev.make_controller(cfg)
+    elif isinstance(policy, (str, Path)):
+        controller = ev.load_policy(policy, device)
+    elif isinstance(policy, TensorDictModuleBase) or callable(policy):
+        env_cfg = getattr(policy, "env_config", None)
+        controller = ev.Controller("policy", "motors", _mean_action(policy), env_cfg=env_cfg)
+    else:
+        raise TypeError(f"policy must be a TorchRL module or callable, a controller path, or 'locked' / 'freed'; "
+                        f"got {type(policy).__name__}")
+    if cases is None:
+        falls = ev.evaluation_falls(cfg)
+    elif isinstance(cases, (str, Path)):
+        falls = load_falls(cases)
+    else:
+        falls = list(cases)
+        if not falls or not all(isinstance(f, FallSpec) for f in falls):
+            raise TypeError("cases must be a non-empty list of FallSpec, a falls file, or None (the nine test cases)")
+    results = ev.evaluate_controller(cfg, controller, falls)
+    if baseline and baseline != controller.name:
+        base_cfg = OmegaConf.merge(cfg, {"controller": {"name": baseline}})
+        results["baseline"] = ev.evaluate_controller(base_cfg, ev.make_controller(base_cfg), falls)
+    return results
+
+
+def _mean_action(policy: Callable[[TensorDictBase], TensorDictBase]) -> Callable[[TensorDictBase], TensorDictBase]:
+    """The policy without gradients, its action written back into the env's TensorDict."""
+    import torch
+
+    @torch.no_grad()
+    def act(td: TensorDictBase) -> TensorDictBase:
+        return td.set("action", policy(td.select("observation").clone()).get("action").to(td.device))
+
+    return act

@@ -14,12 +14,12 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from safefall.actuation import MotorConfig
-from safefall.agent import SAC_VERSIONS
-from safefall.falls import DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
-from safefall.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
-from safefall.reward import RewardWeights
-from safefall.rubric import RubricConfig
+from safefall.simulation.actuation import MotorConfig
+from safefall.learning.agent import SAC_VERSIONS
+from safefall.simulation.falls import DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
+from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
+from safefall.simulation.reward import RewardWeights
+from safefall.reporting.rubric import RubricConfig
 
 CONTROLLERS = ("locked", "freed", "policy")
 TASKS = ("train", "evaluate", "generalise", "noise", "summarise", "render")
@@ -46,10 +46,10 @@ class EnvConfig:
     observe_arms: bool = False  # also give the policy the 9 upper-body joint angles (not in 4.1.4: the exo cannot sense them)
     actuation_delay_ms: float = 0.0  # command-to-motor delay, a whole number of physics steps (chapter 7's future work); 0 = off
     output_noise: float = 0.0  # Gaussian motor torque noise, fraction of peak torque (chapter 7's future work); 0 = off
-    motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/actuation.py)
-    physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/model.py
-    falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/falls.py
-    reward: RewardWeights = field(default_factory=RewardWeights)  # safefall/reward.py
+    motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
+    falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
+    reward: RewardWeights = field(default_factory=RewardWeights)  # safefall/simulation/reward.py
 
 
 @dataclass
@@ -101,7 +101,7 @@ class AgentConfig:
     rewrite_lambda: float = 0.98  # reward modification discount lambda
     rewrite_horizon: int = 20  # reward modification time horizon T
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
-    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/fused_sac.py: same SAC v1, ~1.5x faster)
+    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
 
@@ -229,7 +229,7 @@ def as_dataclass(cls: type, node: Any) -> Any:
 
 def fall_sampler(direction: str, env_cfg: Any) -> FallSampler:
     """The training distribution of ``direction`` with every deviation ``env.falls`` switches on,
-    mass drawn when ``env.randomise_mass``; validation falls draw from the same one (safefall.validation)."""
+    mass drawn when ``env.randomise_mass``; validation falls draw from the same one (safefall.reporting.validation)."""
     return FallSampler(direction, as_dataclass(FallsConfig, env_cfg.falls), bool(env_cfg.get("randomise_mass", True)))
 
 

@@ -13,8 +13,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from safefall.checkpoint import CheckpointError, write_json_atomic
 from safefall.config import ConfigError, validate
-from safefall.evaluate import evaluate, format_table, make_controller
-from safefall.falls import FallFileError
+from safefall.reporting.evaluate import evaluate, format_table, make_controller
+from safefall.simulation.falls import FallFileError
 
 
 def run_dir() -> Path:
@@ -50,8 +50,8 @@ def _baseline(cfg: DictConfig):
 
 
 def task_evaluate(cfg: DictConfig, out: Path) -> dict[str, Any]:
-    from safefall.logger import Logger
-    from safefall.plots import evaluation_figures
+    from safefall.learning.logger import Logger
+    from safefall.reporting.plots import evaluation_figures
 
     results = evaluate(cfg)
     write_json_atomic(out / "results.json", results)
@@ -65,9 +65,9 @@ def task_evaluate(cfg: DictConfig, out: Path) -> dict[str, Any]:
 
 
 def task_generalise(cfg: DictConfig, out: Path) -> None:
-    from safefall.plots import polar_head_impact, save
-    from safefall.falls import direction_axis
-    from safefall.sweeps import format_off_axis, generalise, off_axis_head_hits, write_sweep
+    from safefall.reporting.plots import polar_head_impact, save
+    from safefall.simulation.falls import direction_axis
+    from safefall.reporting.sweeps import format_off_axis, generalise, off_axis_head_hits, write_sweep
 
     controllers = [make_controller(cfg)]
     if cfg.generalise.baseline and (b := _baseline(cfg)) is not None:
@@ -86,7 +86,7 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
 
 
 def task_noise(cfg: DictConfig, out: Path) -> None:
-    from safefall.sweeps import noise_robustness
+    from safefall.reporting.sweeps import noise_robustness
 
     result = noise_robustness(cfg, make_controller(cfg))
     write_json_atomic(out / "noise.json", result)
@@ -102,8 +102,8 @@ def task_noise(cfg: DictConfig, out: Path) -> None:
 
 
 def task_summarise(cfg: DictConfig, out: Path) -> None:
-    from safefall.plots import save, seed_summary
-    from safefall.sweeps import format_seed_table, seed_table
+    from safefall.reporting.plots import save, seed_summary
+    from safefall.reporting.sweeps import format_seed_table, seed_table
 
     table = seed_table(cfg.summary_dir)
     write_json_atomic(out / "summary.json", table)
@@ -113,8 +113,8 @@ def task_summarise(cfg: DictConfig, out: Path) -> None:
 
 
 def task_render(cfg: DictConfig, out: Path) -> None:
-    from safefall.evaluate import evaluation_falls
-    from safefall.render import render_comparison
+    from safefall.reporting.evaluate import evaluation_falls
+    from safefall.reporting.render import render_comparison
 
     falls = {f.name: f for f in evaluation_falls(cfg)}
     if cfg.render.case not in falls:
@@ -133,7 +133,7 @@ def run_task(cfg: DictConfig) -> None:
     out = run_dir()
     try:
         if cfg.task.name == "train":
-            from safefall.train import train
+            from safefall.learning.train import train
 
             train(cfg, out)
             print(f"run directory: {out}")

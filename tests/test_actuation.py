@@ -1,14 +1,14 @@
-"""The exoskeleton's motors (safefall.actuation): torque-speed envelope, stiff range ends, delay, noise."""
+"""The exoskeleton's motors (safefall.simulation.actuation): torque-speed envelope, stiff range ends, delay, noise."""
 
 import mujoco
 import numpy as np
 import pytest
 import torch
 
-from safefall.actuation import MotorConfig, Motors, torque_speed_limits
-from safefall.env import FallEnv
-from safefall.falls import FixedFalls, test_cases
-from safefall.model import ACTUATED_JOINTS, Humanoid, load_model
+from safefall.simulation.actuation import MotorConfig, Motors, torque_speed_limits
+from safefall.simulation.env import FallEnv
+from safefall.simulation.falls import FixedFalls, test_cases
+from safefall.simulation.model import ACTUATED_JOINTS, Humanoid, load_model
 
 KNEE = ACTUATED_JOINTS.index("knee_right")
 HIP_Y = ACTUATED_JOINTS.index("hip_y_right")

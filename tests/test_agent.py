@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 from torch import nn
 from torchrl.data import Bounded
 
-from safefall.agent import PolicyAverage, input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
+from safefall.learning.agent import PolicyAverage, input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
 from safefall.config import AgentConfig
 
 

@@ -2,9 +2,9 @@
 
 import pytest
 
-from safefall.falls import arm_pose, test_cases
-from safefall.falls import FallsConfig
-from safefall.validation import arms_back, format_by_arms, head_hits_by_arms
+from safefall.simulation.falls import arm_pose, test_cases
+from safefall.simulation.falls import FallsConfig
+from safefall.reporting.validation import arms_back, format_by_arms, head_hits_by_arms
 
 CASES = {c.name: c for c in test_cases("forward", FallsConfig())}
 

@@ -6,10 +6,10 @@ import torch
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from safefall.env import FallEnv
-from safefall.falls import FallSampler, FixedFalls, test_cases
-from safefall.model import COCONTRACTED_JOINTS
-from safefall.transforms import ActionLowPass, ObservationAssembly
+from safefall.simulation.env import FallEnv
+from safefall.simulation.falls import FallSampler, FixedFalls, test_cases
+from safefall.simulation.model import COCONTRACTED_JOINTS
+from safefall.simulation.transforms import ActionLowPass, ObservationAssembly
 
 
 @pytest.mark.parametrize("n", [1, 3])
@@ -124,7 +124,7 @@ def test_observations_have_the_thesis_inputs():
 
 def test_arm_pose_is_an_opt_in_input_appended_after_the_thesis_inputs(make_cfg):
     """env.observe_arms: the 9 upper-body angles (rad) of the fall's arms, after the 97 inputs."""
-    from safefall.factory import make_environment
+    from safefall.learning.factory import make_environment
     fall = test_cases("forward")[8]  # T_AB: arms back
     plain = make_environment(make_cfg().env, FixedFalls([fall])).reset()
     armed = make_environment(make_cfg("env.observe_arms=true").env, FixedFalls([fall])).reset()
@@ -135,7 +135,7 @@ def test_arm_pose_is_an_opt_in_input_appended_after_the_thesis_inputs(make_cfg):
 
 
 def test_unstable_simulation_raises_a_clear_error():
-    from safefall.env import SimulationUnstableError
+    from safefall.simulation.env import SimulationUnstableError
     env = FallEnv(FallSampler("forward"), 1, seed=0)
     td = env.reset()
     env.datas[0].qvel[:] = 1e12
@@ -184,7 +184,7 @@ def test_a_partial_reset_draws_a_new_mass_only_for_the_reset_fall():
 
 def test_every_output_is_declared_once():
     """OUTPUTS is the one declaration: the specs and the TensorDict hold exactly its keys."""
-    from safefall.env import OUTPUTS
+    from safefall.simulation.env import OUTPUTS
     env = FallEnv(FallSampler("forward"), 2, seed=0)
     td = env.reset()
     declared = {k for k in OUTPUTS if k != "reward"} | {("impacts", "hit")}

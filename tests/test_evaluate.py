@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from safefall.evaluate import evaluate, format_table, make_controller
-from safefall.falls import TEST_CASE_NAMES
+from safefall.reporting.evaluate import evaluate, format_table, make_controller
+from safefall.simulation.falls import TEST_CASE_NAMES
 
 from conftest import ROOT
 
@@ -86,7 +86,7 @@ def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
     import json
 
     from conftest import ROOT
-    from safefall.evaluate import evaluate
+    from safefall.reporting.evaluate import evaluate
     folder = ROOT / "controllers" / direction
     results = evaluate(make_cfg("task=evaluate", "controller=policy", f"checkpoint={folder}", f"direction={direction}"))
     saved = json.loads((folder / "results.json").read_text())

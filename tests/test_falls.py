@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from safefall.falls import (ARM_POSES, TEST_CASE_NAMES, FallFileError, FallsConfig, FallSampler, FallSpec, arm_pose,
+from safefall.simulation.falls import (ARM_POSES, TEST_CASE_NAMES, FallFileError, FallsConfig, FallSampler, FallSpec, arm_pose,
                             load_falls, test_cases)
-from safefall.model import COCONTRACTED_JOINTS, joint_ranges_deg
+from safefall.simulation.model import COCONTRACTED_JOINTS, joint_ranges_deg
 
 
 @pytest.mark.parametrize("direction,axis", [("forward", 0.0), ("backward", 180.0)])

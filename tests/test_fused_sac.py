@@ -6,9 +6,9 @@ from omegaconf import OmegaConf
 from torchrl.data import Bounded
 from torchrl.modules import TanhNormal
 
-from safefall.agent import make_loss_module, make_optimizer, make_sac_agent
+from safefall.learning.agent import make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import AgentConfig
-from safefall.train import make_update
+from safefall.learning.train import make_update
 
 OBS, ACT = 97, 8
 

@@ -5,10 +5,10 @@ import pytest
 import torch
 from torchrl.envs.utils import step_mdp
 
-from safefall.env import FallEnv
-from safefall.falls import FallSpec, FixedFalls, arm_pose
-from safefall.impacts import summarise
-from safefall.model import PART_NAMES
+from safefall.simulation.env import FallEnv
+from safefall.simulation.falls import FallSpec, FixedFalls, arm_pose
+from safefall.simulation.impacts import summarise
+from safefall.simulation.model import PART_NAMES
 
 
 @pytest.mark.parametrize("drop_m", [0.2, 0.5])

@@ -1,10 +1,10 @@
-"""Head injury measures (safefall.injury): HIC15 and peak head acceleration."""
+"""Head injury measures (safefall.simulation.injury): HIC15 and peak head acceleration."""
 
 import mujoco
 import numpy as np
 import pytest
 
-from safefall.injury import hic
+from safefall.simulation.injury import hic
 
 DROP = """
 <mujoco>

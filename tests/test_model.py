@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMPACT_CATEGORIES, PART_NAMES,
+from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, IMPACT_CATEGORIES, PART_NAMES,
                             PASSIVE_JOINTS, Humanoid, PhysicsConfig, joint_ranges_deg, load_model)
 
 

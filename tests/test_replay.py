@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tensordict import TensorDict
 
-from safefall.replay import RewardRewritingWriter, make_replay_buffer, rewrite_rewards
+from safefall.learning.replay import RewardRewritingWriter, make_replay_buffer, rewrite_rewards
 
 
 def transitions(tid, future, immediate=None, done_last=True, start=0):

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safefall.evaluate import evaluate
-from safefall.plots import evaluation_figures, polar_head_impact, save, seed_summary
-from safefall.rubric import CRITERIA
-from safefall.sweeps import format_seed_table, seed_table
+from safefall.reporting.evaluate import evaluate
+from safefall.reporting.plots import evaluation_figures, polar_head_impact, save, seed_summary
+from safefall.reporting.rubric import CRITERIA
+from safefall.reporting.sweeps import format_seed_table, seed_table
 
 from conftest import ROOT
 
@@ -88,8 +88,8 @@ def test_polar_plot_reads_a_sweep(tmp_path):
 def test_noise_robustness_reports_mean_min_max_over_draws(make_cfg, tmp_path):
     """Appendix A on a policy (the shipped backward controller, which reads its inputs): the
     noise changes what it does, so the draws differ, and each figure is summarised over them."""
-    from safefall.evaluate import make_controller
-    from safefall.sweeps import noise_robustness
+    from safefall.reporting.evaluate import make_controller
+    from safefall.reporting.sweeps import noise_robustness
     cfg = make_cfg("task=noise", "controller=policy", f"checkpoint={ROOT / 'controllers' / 'backward'}",
                    "direction=backward", "noise.draws=2", "noise.fraction=0.2", "task.control_hz=100", "env.episode_s=1.0",
                    "task.substeps=2", "env.probe_steps=200", "env.probe_envs=4", f"train.probe_cache_dir={tmp_path}")
@@ -130,8 +130,8 @@ def test_seed_summary_counts_cases_with_more_torso_waist_impact_than_the_baselin
 
 
 def test_render_writes_a_video_and_a_filmstrip(make_cfg, tmp_path):
-    from safefall.evaluate import evaluation_falls, make_controller
-    from safefall.render import render_comparison
+    from safefall.reporting.evaluate import evaluation_falls, make_controller
+    from safefall.reporting.render import render_comparison
     cfg = make_cfg("task=render", "controller=freed", "env.episode_s=0.2", "task.control_hz=100", "render.fps=25",
                    "render.width=160", "render.height=120", "render.filmstrip_s=[0.0,0.1]")
     fall = evaluation_falls(cfg)[0]
@@ -165,7 +165,7 @@ def test_notebook_executes_headless(locked_t0, tmp_path):
 
 
 def test_off_axis_table_pools_both_sides_of_the_fall_axis_per_arm_pose():
-    from safefall.sweeps import off_axis_head_hits
+    from safefall.reporting.sweeps import off_axis_head_hits
     falls = [{"arms": "mid", "direction_deg": d, "head_hit": hit}
              for d, hit in ((180.0, False), (170.0, False), (195.0, True), (0.0, True), (350.0, True))]
     table = off_axis_head_hits({"falls": falls}, axis_deg=180.0, bin_deg=15.0)
@@ -173,7 +173,7 @@ def test_off_axis_table_pools_both_sides_of_the_fall_axis_per_arm_pose():
 
 
 def test_off_axis_cli_reads_a_stored_sweep(tmp_path, capsys):
-    from safefall.sweeps import main
+    from safefall.reporting.sweeps import main
     falls = [{"arms": "side", "direction_deg": 0.0, "head_hit": True}]
     (tmp_path / "s.json").write_text(json.dumps({"controller": "locked", "falls": falls}))
     main(["off-axis", str(tmp_path / "s.json"), "forward"])

@@ -5,9 +5,9 @@ import pytest
 import torch
 from torchrl.envs.utils import step_mdp
 
-from safefall import reward as R
-from safefall.env import FallEnv
-from safefall.falls import FixedFalls, test_cases
+from safefall.simulation import reward as R
+from safefall.simulation.env import FallEnv
+from safefall.simulation.falls import FixedFalls, test_cases
 
 W = R.RewardWeights()
 

@@ -1,10 +1,10 @@
-"""The computed rubric (Table 4.2, safefall.rubric), each criterion held to falls whose answer is known."""
+"""The computed rubric (Table 4.2, safefall.reporting.rubric), each criterion held to falls whose answer is known."""
 
 import numpy as np
 import pytest
 
-from safefall.model import PART_NAMES, default_humanoid
-from safefall.rubric import score_case
+from safefall.simulation.model import PART_NAMES, default_humanoid
+from safefall.reporting.rubric import score_case
 
 DT = 1e-3
 T = np.arange(2000) * DT
@@ -77,7 +77,7 @@ def test_the_locked_baseline_hold_is_not_jitter():
     from hydra import compose, initialize_config_dir
 
     from conftest import ROOT
-    from safefall.evaluate import evaluate_controller, evaluation_falls, make_controller
+    from safefall.reporting.evaluate import evaluate_controller, evaluation_falls, make_controller
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=["task=evaluate", "controller=locked", "baseline=null"])
     falls = evaluation_falls(cfg)[:1]

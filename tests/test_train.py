@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from safefall.checkpoint import CheckpointError, load, save_atomic
 from safefall.config import ConfigError, validate
-from safefall.train import train
+from safefall.learning.train import train
 
 from conftest import ROOT
 
@@ -28,9 +28,9 @@ def small(tmp_path, *extra):
 
 @pytest.fixture
 def keep_built(monkeypatch):
-    """``keep_built("make_replay_buffer")``: safefall.train's factory of that name keeps what it
+    """``keep_built("make_replay_buffer")``: safefall.learning.train's factory of that name keeps what it
     builds in the returned dict, so a test can look inside a training run."""
-    import safefall.train as train_module
+    import safefall.learning.train as train_module
     built = {}
 
     def keep(name: str) -> dict:
@@ -61,7 +61,7 @@ def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
 
 
 def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
-    from safefall.evaluate import evaluate
+    from safefall.reporting.evaluate import evaluate
     run = tmp_path / "run"
     run.mkdir()
     first = train(make_cfg(*small(tmp_path, "train.steps=150")), run)
@@ -71,7 +71,7 @@ def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
 
 def test_a_policy_trained_on_the_arm_pose_is_evaluated_with_it(make_cfg, tmp_path):
     """env.observe_arms travels with the run's config: evaluation needs no extra override."""
-    from safefall.evaluate import evaluate
+    from safefall.reporting.evaluate import evaluate
     run = tmp_path / "run"
     run.mkdir()
     first = train(make_cfg(*small(tmp_path, "train.steps=150", "env.observe_arms=true")), run)
@@ -246,7 +246,7 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
 def test_fast_preset_changes_the_forward_falls_only_by_their_mixes(make_cfg):
     """4.1.2's ranges stay; a share of the falls is drawn on the strength diagonal and near the
     test cases' arm poses (not in the thesis)."""
-    from safefall.falls import MIX_FRACTIONS
+    from safefall.simulation.falls import MIX_FRACTIONS
     fast, thesis = make_cfg("preset=fast"), make_cfg()
     assert fast.env.falls.strength_diagonal_fraction > 0 and fast.env.falls.named_arms_fraction > 0
     for key in MIX_FRACTIONS:

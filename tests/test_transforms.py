@@ -8,10 +8,10 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from safefall.env import POLICY_OBSERVATION_KEYS, FallEnv
-from safefall.falls import FallSampler
-from safefall.actuation import MotorConfig
-from safefall.transforms import ActionLowPass, InputNoise, ObservationAssembly
+from safefall.simulation.env import POLICY_OBSERVATION_KEYS, FallEnv
+from safefall.simulation.falls import FallSampler
+from safefall.simulation.actuation import MotorConfig
+from safefall.simulation.transforms import ActionLowPass, InputNoise, ObservationAssembly
 
 
 def _env(transform, n=1, control_hz=100.0, substeps=2, seed=0):
@@ -79,8 +79,8 @@ def test_the_30_hz_filter_sits_inside_make_environment_at_1_khz(make_cfg):
     """The env training and evaluation build (make_environment) filters the motor signal at
     env.lowpass_cutoff_hz whatever the control rate: a step command at 1 kHz reaches the motors as
     1 - (1 - a)^k with a = 1 - exp(-2 pi 30 / 1000)."""
-    from safefall.factory import make_environment
-    from safefall.falls import FixedFalls, test_cases
+    from safefall.learning.factory import make_environment
+    from safefall.simulation.falls import FixedFalls, test_cases
     env = make_environment(make_cfg("env.motor.envelope=false").env, FixedFalls(test_cases("forward")[:1]),
                            control_hz=1000.0, substeps=1)
     lowpass = [t for t in env.transform if isinstance(t, ActionLowPass)]

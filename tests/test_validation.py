@@ -3,8 +3,8 @@ shipped checkpoint (section 4.1.2 ranges, issue 5)."""
 
 import pytest
 
-from safefall.falls import FallsConfig
-from safefall.validation import Score, validation_falls
+from safefall.simulation.falls import FallsConfig
+from safefall.reporting.validation import Score, validation_falls
 
 
 def test_validation_falls_are_reproducible_from_their_seed():
@@ -45,7 +45,7 @@ def test_fewer_validation_head_hits_win_then_slower_head_impacts():
 
 
 def test_validation_falls_run_at_the_training_rate_and_test_cases_at_1_khz(make_cfg):
-    from safefall.validation import Validator
+    from safefall.reporting.validation import Validator
     v = Validator(make_cfg("train.validation_falls=3"))
     assert v.validation_rate == (100.0, 2) and v.test_rate == (1000.0, 1)
     assert len(v.falls) == 3 and [c.name for c in v.cases][0] == "T0"
@@ -57,9 +57,9 @@ def test_episode_sums_split_the_reward_by_head_hit(make_cfg):
     per fall; the locked baseline pays no actuation, and a fall's torso ends tilted."""
     from omegaconf import OmegaConf
 
-    from safefall.evaluate import make_controller
-    from safefall.reward import TERMS
-    from safefall.validation import Validator, sums_by_head_hit
+    from safefall.reporting.evaluate import make_controller
+    from safefall.simulation.reward import TERMS
+    from safefall.reporting.validation import Validator, sums_by_head_hit
     cfg = make_cfg("train.validation_falls=3")
     v = Validator(cfg)
     cases = v.run(make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})), sums=True)
@@ -74,18 +74,18 @@ def test_episode_sums_split_the_reward_by_head_hit(make_cfg):
 
 
 def test_the_validation_report_reruns_a_controllers_falls_at_the_test_rate(capsys):
-    """`python -m safefall.validation DIR --hz 1000`: the same validation falls at the test cases'
+    """`python -m safefall.reporting.validation DIR --hz 1000`: the same validation falls at the test cases'
     rate, so a ranking made at the training rate can be checked where the controller is scored."""
     from conftest import ROOT
-    from safefall.validation import main
+    from safefall.reporting.validation import main
     main([str(ROOT / "controllers" / "forward"), "--falls", "2", "--hz", "1000"])
     out = capsys.readouterr().out
     assert out.startswith("forward, 2 validation falls at 1000 Hz; overall head-hit rate: policy")
 
 
 def test_near_case_falls_are_jittered_copies_of_each_test_case():
-    from safefall.falls import test_cases
-    from safefall.validation import near_case_falls
+    from safefall.simulation.falls import test_cases
+    from safefall.reporting.validation import near_case_falls
     cases = test_cases("forward")
     falls = near_case_falls(cases, 3, 0.01)
     assert [f.name for f in falls[:4]] == ["T0#0", "T0#1", "T0#2", "T_M-#0"] and len(falls) == 27
@@ -95,11 +95,11 @@ def test_near_case_falls_are_jittered_copies_of_each_test_case():
 
 
 def test_the_near_case_report_gives_each_case_its_share_of_head_hits(capsys, tmp_path):
-    """`python -m safefall.validation DIR --near-cases N`: is a case's one outcome the controller's
+    """`python -m safefall.reporting.validation DIR --near-cases N`: is a case's one outcome the controller's
     or the coin's? Locked joints hit the head in every forward case and in every copy of it."""
     import json
     from conftest import ROOT
-    from safefall.validation import main
+    from safefall.reporting.validation import main
     main([str(ROOT / "controllers" / "forward"), "--near-cases", "2", "--hz", "100",
           "--json", str(tmp_path / "near.json")])
     out = capsys.readouterr().out
@@ -119,8 +119,8 @@ def test_the_validation_report_can_score_a_mixed_run_on_the_uniform_falls(capsys
     from omegaconf import OmegaConf
 
     from conftest import ROOT
-    from safefall.falls import MIX_FRACTIONS
-    from safefall.validation import main
+    from safefall.simulation.falls import MIX_FRACTIONS
+    from safefall.reporting.validation import main
     reports = {}
     for name, share in (("uniform", 0.0), ("mixed", 1.0)):
         folder = tmp_path / name

@@ -7,7 +7,7 @@
 # fall mixes (a share of training and validation falls on the strength diagonal and near the test
 # cases' arm poses; README "The model").
 agent:
-  loss: fused             # the same SAC objectives as one LossModule (safefall/fused_sac.py), ~1.4x faster per update
+  loss: fused             # the same SAC objectives as one LossModule (safefall/learning/fused_sac.py), ~1.4x faster per update
   hidden_units: 128       # 2 x 128: more updates per minute beat width on forward falls
   policy_average_tau: 5.0e-05  # validate and ship a Polyak average of the actor (time constant 20,000 updates)
 train:

@@ -20,7 +20,7 @@ from typing import Sequence
 import matplotlib.pyplot as plt  # headless machines fall back to the Agg backend by themselves
 import numpy as np
 
-from safefall.model import PART_NAMES
+from safefall.simulation.model import PART_NAMES
 
 CONTROLLER, BASELINE = "#ff7f0e", "#1f77b4"
 CATEGORY_LABELS = {"head": "head", "torso_waist": "torso and waist", "pelvis_thighs_upper_arms":
@@ -115,7 +115,7 @@ def torque_traces(results: dict, case: str = "T0"):
 
 def rubric_figure(results: dict):
     """E1-E6 per case as a colour table (Tables 5.1 / 5.2)."""
-    from safefall.rubric import CRITERIA
+    from safefall.reporting.rubric import CRITERIA
 
     cases = list(results["cases"])
     scores = np.array([[results["cases"][c]["rubric"][e] for c in cases] for e in CRITERIA], dtype=float)
@@ -241,12 +241,12 @@ def evaluation_figures(results: dict, out_dir: str | Path, case: str | None = No
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m safefall.plots learning-curve OUT.png CURVE.json [CURVE.json ...] [--title T]``:
+    """``python -m safefall.reporting.plots learning-curve OUT.png CURVE.json [CURVE.json ...] [--title T]``:
     the learning curves of several runs (their ``curve.json``, labelled by file or folder name)."""
     import argparse
     import json
 
-    parser = argparse.ArgumentParser(prog="python -m safefall.plots", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m safefall.reporting.plots", description=main.__doc__)
     sub = parser.add_subparsers(dest="figure", required=True)
     lc = sub.add_parser("learning-curve", help="head-hit rates of runs against steps and wall-clock")
     lc.add_argument("out", type=Path)

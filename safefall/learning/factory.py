@@ -10,14 +10,14 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import GymEnv
 
-from safefall.actuation import MotorConfig
+from safefall.simulation.actuation import MotorConfig
 from safefall.config import as_dataclass, fall_sampler
-from safefall.env import FallEnv, policy_observation_keys
-from safefall.falls import MIX_FRACTIONS, FallSource
-from safefall.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
-from safefall.probe import cached_input_scale, probe_input_scale
-from safefall.reward import TERMS, RewardWeights
-from safefall.transforms import ActionLowPass, EpisodeSums, InputNoise, ObservationAssembly
+from safefall.simulation.env import FallEnv, policy_observation_keys
+from safefall.simulation.falls import MIX_FRACTIONS, FallSource
+from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
+from safefall.simulation.probe import cached_input_scale, probe_input_scale
+from safefall.simulation.reward import TERMS, RewardWeights
+from safefall.simulation.transforms import ActionLowPass, EpisodeSums, InputNoise, ObservationAssembly
 
 
 def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = None,

@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from safefall.model import PART_NAMES
+from safefall.simulation.model import PART_NAMES
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 

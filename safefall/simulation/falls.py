@@ -17,7 +17,7 @@ from typing import Any, Mapping, Protocol
 import numpy as np
 import yaml
 
-from safefall.model import COCONTRACTED_JOINTS, joint_ranges_deg
+from safefall.simulation.model import COCONTRACTED_JOINTS, joint_ranges_deg
 
 #: Fall axis per trained direction (section 4.1.2, item 1).
 DIRECTIONS: dict[str, float] = {"forward": 0.0, "backward": 180.0}

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from safefall.config import as_dataclass, load_run_config
-from safefall.evaluate import Controller, load_policy, make_controller, run_falls
-from safefall.falls import MIX_FRACTIONS, FallSampler, FallsConfig, FallSpec, arm_pose, shoulder_back_halves, test_cases
+from safefall.reporting.evaluate import Controller, load_policy, make_controller, run_falls
+from safefall.simulation.falls import MIX_FRACTIONS, FallSampler, FallsConfig, FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
 def validation_falls(direction: str, falls_cfg: Any, count: int, seed: int, randomise_mass: bool = True) -> list[FallSpec]:
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from omegaconf import OmegaConf
 
-    parser = argparse.ArgumentParser(prog="python -m safefall.validation", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m safefall.reporting.validation", description=main.__doc__)
     parser.add_argument("checkpoint", help="a run directory or controller folder (policy.pt + config.yaml)")
     parser.add_argument("--falls", type=int, default=None, help="validation falls (default: the run's)")
     parser.add_argument("--hz", type=float, default=None,

@@ -21,7 +21,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import CatTensors, Transform
 
-from safefall.env import POLICY_OBSERVATION_KEYS
+from safefall.simulation.env import POLICY_OBSERVATION_KEYS
 
 
 def _reset_mask(tensordict: TensorDictBase | None, batch: int, device) -> torch.Tensor:
@@ -99,7 +99,7 @@ class ObservationAssembly(CatTensors):
 class InputNoise(Transform):
     """Appendix A, Eq. 1: u_i ~ N(u_i, fraction * max|u_i|) on every policy input, every step.
 
-    ``max_abs`` holds each input's maximum absolute value (see ``safefall.probe``).
+    ``max_abs`` holds each input's maximum absolute value (see ``safefall.simulation.probe``).
     """
 
     def __init__(self, max_abs: torch.Tensor, fraction: float = 0.02, in_keys: Sequence[str] = ("observation",)):

@@ -114,12 +114,12 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
                      min_entropy_per_actuator: float) -> tuple[SACLoss, SoftUpdate]:
     """The SAC loss (v1: Eq. 3.2-3.9; v2 without V, ``agent.version``) and the Polyak update of its
     targets (tau, Table 1): TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one
-    (``agent.loss=fused``, :mod:`safefall.fused_sac`) on the same networks."""
+    (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`) on the same networks."""
     v2 = cfg.get("version", "v1") == "v2"
     if v2 != (value is None):
         raise ValueError("SAC v1 needs the state-value network and v2 none: build both with the same agent.version")
     if cfg.get("loss", "torchrl") == "fused":
-        from safefall.fused_sac import FusedSACLoss, FusedSoftUpdate
+        from safefall.learning.fused_sac import FusedSACLoss, FusedSoftUpdate
 
         q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]

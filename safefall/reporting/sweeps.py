@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from safefall.evaluate import Controller, run_falls, summary
-from safefall.factory import fall_input_scale
-from safefall.falls import FallsConfig, FallSpec, arm_pose, test_cases
+from safefall.reporting.evaluate import Controller, run_falls, summary
+from safefall.learning.factory import fall_input_scale
+from safefall.simulation.falls import FallsConfig, FallSpec, arm_pose, test_cases
 from safefall.config import as_dataclass
 
 
@@ -232,13 +232,13 @@ def format_off_axis(table: dict[str, dict[int, float]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m safefall.sweeps off-axis SWEEP.json DIRECTION [--bin-deg 15]``: a stored
+    """``python -m safefall.reporting.sweeps off-axis SWEEP.json DIRECTION [--bin-deg 15]``: a stored
     generalisation sweep's head-hit rate by angle off the direction's fall axis, per arm pose."""
     import argparse
 
-    from safefall.falls import DIRECTIONS, direction_axis
+    from safefall.simulation.falls import DIRECTIONS, direction_axis
 
-    parser = argparse.ArgumentParser(prog="python -m safefall.sweeps", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m safefall.reporting.sweeps", description=main.__doc__)
     sub = parser.add_subparsers(dest="table", required=True)
     oa = sub.add_parser("off-axis", help="head-hit rate by angle off the fall axis")
     oa.add_argument("sweep", type=Path, help="a generalise_<controller>.json")

@@ -21,7 +21,7 @@ wearableroboticslab.nl). Neither that source nor the thesis (which cites Rampelt
 2020 for the 30 Hz torque bandwidth) gives the actuator's speed, so w0 = 10 rad/s is a documented
 choice: the output speed of a brushless motor of ~10,000 rpm behind a ~100:1 harmonic drive, the
 drive class of exoskeleton joints of this torque; it lies between the knee's peak speed in
-walking (about 6-7 rad/s) and in sprinting (about 20 rad/s), see ``safefall.rubric``. Change it
+walking (about 6-7 rad/s) and in sprinting (about 20 rad/s), see ``safefall.reporting.rubric``. Change it
 with ``env.motor.no_load_speed_radps``.
 """
 
@@ -37,7 +37,7 @@ class MotorConfig:
     """``env.motor``: the torque-speed envelope of the 8 exoskeleton motors."""
 
     envelope: bool = True  # limit torque by joint speed (off: the thesis's ideal torque source)
-    no_load_speed_radps: float = 10.0  # joint speed at which a motor's torque reaches zero (see safefall/actuation.py)
+    no_load_speed_radps: float = 10.0  # joint speed at which a motor's torque reaches zero (see safefall/simulation/actuation.py)
 
 
 def torque_speed_limits(speed: np.ndarray, no_load_speed: float) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,7 @@ force of that step acts). The same per impact category (section 5.1) takes the m
 parts and the impact velocity of its first part to touch.
 
 The recorder also keeps each fall's head acceleration trace (g, one sample per physics step),
-from which ``safefall.injury`` computes HIC15 and the peak head acceleration.
+from which ``safefall.simulation.injury`` computes HIC15 and the peak head acceleration.
 
 As the thesis warns, with MuJoCo's soft contacts the forces (and the head accelerations) are
 indications for comparing controllers, not physical impact forces.
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from safefall.injury import head_injury
-from safefall.model import BODY_PARTS, IMPACT_CATEGORIES, PART_NAMES
+from safefall.simulation.injury import head_injury
+from safefall.simulation.model import BODY_PARTS, IMPACT_CATEGORIES, PART_NAMES
 
 
 class ImpactRecorder:
@@ -54,7 +54,7 @@ class ImpactRecorder:
             self._samples[env] = k + 1
 
     def head_injury(self, env: int) -> dict[str, float]:
-        """HIC15 and peak head acceleration of fall ``env`` so far (``safefall.injury``)."""
+        """HIC15 and peak head acceleration of fall ``env`` so far (``safefall.simulation.injury``)."""
         return head_injury(self.head_accel_g[env, :self._samples[env]], self.dt)
 
     def record(self, env: int, part: int, force_n: float, velocity_mps: float, time_s: float) -> None:

@@ -1,9 +1,9 @@
 """``FallEnv``: N independent falls of the exoskeleton humanoid stepped together, as a TorchRL env.
 
-The env joins the physics (``safefall.model``) and the task: initial fall states
-(``safefall.falls``), the reward terms (``safefall.reward``) and impact measurement
-(``safefall.impacts``). What the thesis layers on top (action low-pass filter, observation
-assembly, mass randomisation, input noise) lives in ``safefall.transforms``.
+The env joins the physics (``safefall.simulation.model``) and the task: initial fall states
+(``safefall.simulation.falls``), the reward terms (``safefall.simulation.reward``) and impact measurement
+(``safefall.simulation.impacts``). What the thesis layers on top (action low-pass filter, observation
+assembly, mass randomisation, input noise) lives in ``safefall.simulation.transforms``.
 
 * Batched from the start: ``batch_size=[N]``, one ``MjModel``/``MjData`` pair per fall (mass and
   spring references are model fields and differ per fall). Partial resets via ``"_reset"``.
@@ -11,7 +11,7 @@ assembly, mass randomisation, input noise) lives in ``safefall.transforms``.
   100 Hz x 2 (5 ms) in training, 1000 Hz x 1 (1 ms) for the test cases (section 4.2).
 * Episodes last ``episode_s`` (2 s, section 4.1.2) and end *truncated*; nothing terminates a fall
   early, so ``terminated`` is always False.
-* ``actuation="motors"``: the 8 motors, torque = gear x action through ``safefall.actuation``'s
+* ``actuation="motors"``: the 8 motors, torque = gear x action through ``safefall.simulation.actuation``'s
   motor model (torque-speed envelope, optional delay and output noise), every physics step.
   ``actuation="locked"``: the state of the art baseline, the motors removed and the actuated
   joints held at their initial pose by ``HOLD_STIFFNESS`` / ``HOLD_DAMPING`` (75 Nm/rad,
@@ -41,11 +41,11 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from safefall import reward as R
-from safefall.actuation import MotorConfig, Motors, delay_steps
-from safefall.falls import FallSource, FallSpec
-from safefall.impacts import ImpactRecorder
-from safefall.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
+from safefall.simulation import reward as R
+from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
+from safefall.simulation.falls import FallSource, FallSpec
+from safefall.simulation.impacts import ImpactRecorder
+from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
                             Humanoid, PhysicsConfig, load_model)
 
 ACTUATIONS = ("motors", "locked")
@@ -309,7 +309,7 @@ class FallEnv(EnvBase):
         w = h.impact_weights
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
-            if motors:  # the motor model acts on this physics step's joint speeds (safefall.actuation)
+            if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
                 d.ctrl[:] = self.motors.command(i, action, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)

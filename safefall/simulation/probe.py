@@ -19,8 +19,8 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import step_mdp
 
 from safefall.checkpoint import CheckpointError, load, save_atomic
-from safefall.env import POLICY_OBSERVATION_KEYS
-from safefall.model import DEFAULT_XML, Humanoid
+from safefall.simulation.env import POLICY_OBSERVATION_KEYS
+from safefall.simulation.model import DEFAULT_XML, Humanoid
 
 
 def observation_layout(env: EnvBase) -> dict[str, slice]:

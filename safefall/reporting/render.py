@@ -14,9 +14,9 @@ import numpy as np
 import torch
 from torchrl.envs.utils import step_mdp
 
-from safefall.evaluate import Controller
-from safefall.factory import make_environment
-from safefall.falls import FallSpec, FixedFalls
+from safefall.reporting.evaluate import Controller
+from safefall.learning.factory import make_environment
+from safefall.simulation.falls import FallSpec, FixedFalls
 
 
 @torch.no_grad()

@@ -25,12 +25,12 @@ from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
 from safefall.config import as_dataclass, load_run_config
-from safefall.factory import make_environment, zero_policy
-from safefall.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
-from safefall.impacts import summarise
-from safefall.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
-from safefall.reward import TERMS
-from safefall.rubric import RubricConfig, score_case
+from safefall.learning.factory import make_environment, zero_policy
+from safefall.simulation.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
+from safefall.simulation.impacts import summarise
+from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
+from safefall.simulation.reward import TERMS
+from safefall.reporting.rubric import RubricConfig, score_case
 
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
@@ -64,13 +64,13 @@ def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = 
     return Controller("policy", "motors", act, env_cfg=env_cfg)
 
 
-def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Controller:
-    """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``)."""
-    from omegaconf import OmegaConf
+def load_actor(path: str | Path, device: str | torch.device = "cpu"):
+    """The trained actor saved in ``policy.pt`` (or a folder holding it), loaded with
+    ``weights_only``, and the env configuration beside it (``config.yaml``; None if absent)."""
     from torchrl.data import Bounded
 
     from safefall import checkpoint as ckpt
-    from safefall.agent import make_sac_agent
+    from safefall.learning.agent import make_sac_agent
 
     path = Path(path)
     file = path / "policy.pt" if path.is_dir() else path
@@ -83,10 +83,16 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Control
                                  "input_scaled_init": False})
         actor, _, _ = make_sac_agent(Bounded(-1.0, 1.0, shape=(len(ACTUATED_JOINTS),)), saved["input_scale"], arch, device)
         actor.load_state_dict(saved["actor"])
-    except (KeyError, RuntimeError) as err:
+    except (KeyError, RuntimeError, TypeError) as err:
         raise ckpt.CheckpointError(f"{file} is not a safefall policy ({err})") from None
     config = file.parent / "config.yaml"
     env_cfg = load_run_config(config).env if config.is_file() else None
+    return actor, env_cfg
+
+
+def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Controller:
+    """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``)."""
+    actor, env_cfg = load_actor(path, device)
     return policy_controller(actor, device, env_cfg)
 
 
@@ -235,6 +241,6 @@ def format_table(results: dict[str, Any]) -> str:
                  f"{v(s['max_head_impact_velocity_mps']).strip()} m/s (velocity toward the floor, forces in N; "
                  "HIC15 and peak head acceleration in g, soft contacts: for comparing controllers)")
     if all("rubric" in c for c in results["cases"].values()):
-        from safefall.rubric import rubric_table
+        from safefall.reporting.rubric import rubric_table
         lines += ["rubric (Table 4.2, computed):", rubric_table(results)]
     return "\n".join(lines)

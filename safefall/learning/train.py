@@ -4,9 +4,9 @@ Reads top-down like TorchRL's sota SAC script: environment, agent, loss, buffer,
 then the loop: collect a batch, write it (the writer rewrites finished episodes), one SAC
 update per environment step, log, and at episode boundaries validate and checkpoint. Every
 ``train.validate_every_steps`` the policy's mean action is scored on validation falls
-(:mod:`safefall.validation`); the best one is the policy that ships. With
+(:mod:`safefall.reporting.validation`); the best one is the policy that ships. With
 ``agent.policy_average_tau > 0`` that policy is a Polyak average of the actor's weights
-(:class:`safefall.agent.PolicyAverage`), not the actor the collector acts with. At the end it is evaluated on
+(:class:`safefall.learning.agent.PolicyAverage`), not the actor the collector acts with. At the end it is evaluated on
 the nine test cases at 1 kHz and everything lands in the run directory: ``checkpoints/last.pt``,
 ``policy.pt`` (validation-selected), ``last_policy.pt``, ``config.yaml``, ``results.json``,
 ``curve.json`` and ``figures/learning_curve.png``.
@@ -27,17 +27,17 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt
 from safefall.checkpoint import write_json_atomic
-from safefall.agent import PolicyAverage, make_loss_module, make_optimizer, make_sac_agent
+from safefall.learning.agent import PolicyAverage, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import fall_sampler
-from safefall.evaluate import evaluate, format_table, policy_controller
-from safefall.plots import learning_curve_figure, save as save_figure
-from safefall.validation import Score, Validator
-from safefall.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
+from safefall.reporting.evaluate import evaluate, format_table, policy_controller
+from safefall.reporting.plots import learning_curve_figure, save as save_figure
+from safefall.reporting.validation import Score, Validator
+from safefall.learning.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
                               make_gym_environment)
-from safefall.logger import Logger, Progress
-from safefall.plots import evaluation_figures
-from safefall.replay import RewardRewritingWriter, make_replay_buffer
-from safefall.reward import TERMS
+from safefall.learning.logger import Logger, Progress
+from safefall.reporting.plots import evaluation_figures
+from safefall.learning.replay import RewardRewritingWriter, make_replay_buffer
+from safefall.simulation.reward import TERMS
 
 #: What the replay buffer keeps of a transition (plus what the writer needs to rewrite it).
 STORED_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),

@@ -21,7 +21,7 @@ Choices the thesis leaves open (documented in README, "The model"):
   steps, 10 ms, at the 5 ms training step). The humanoid's own soft ends (0.02 s, impedance from
   0) let a 70 Nm knee push 8 deg past its extension end.
 * The head carries an accelerometer at its centre (``accel_head``): HIC15 and the peak head
-  acceleration (``safefall.injury``) come from it. It measures specific force, as a crash-test
+  acceleration (``safefall.simulation.injury``) come from it. It measures specific force, as a crash-test
   dummy's head accelerometer does (1 g at rest, 0 in free fall).
 """
 

@@ -1,0 +1,55 @@
+"""The public Python API (safefall.api): what a researcher's own script calls."""
+
+import pytest
+import torch
+
+import safefall
+from safefall.checkpoint import CheckpointError
+from safefall.reporting.evaluate import load_policy
+from conftest import ROOT
+
+
+def test_test_cases_are_the_nine_of_section_4_2():
+    names = [c.name for c in safefall.test_cases("backward")]
+    assert names == ["T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB"]
+    assert {c.direction_deg for c in safefall.test_cases("backward")} == {180.0, 165.0, 195.0}
+
+
+def test_an_unknown_direction_names_the_valid_ones():
+    with pytest.raises(ValueError, match="sideways.*forward.*backward"):
+        safefall.test_cases("sideways")
+
+
+def test_a_loaded_controller_acts_with_its_mean_action():
+    policy = safefall.load_controller(ROOT / "controllers" / "backward")
+    env = safefall.make_env("backward", num_envs=3, seed=0)
+    td = env.reset()
+    first = policy(td.clone())["action"]
+    again = policy(td.clone())["action"]
+    reference = load_policy(ROOT / "controllers" / "backward").policy(td.clone())["action"]
+    assert torch.equal(first, again) and torch.allclose(first, reference)
+    assert policy.env_config is not None  # the config.yaml beside policy.pt rides along
+
+
+def test_loading_a_missing_controller_is_a_clear_error(tmp_path):
+    with pytest.raises(CheckpointError, match="no policy"):
+        safefall.load_controller(tmp_path)
+
+
+def test_evaluate_reproduces_a_shipped_result_on_one_case():
+    """The API scores a fall as task=evaluate did for controllers/forward/results.json."""
+    import json
+    shipped = json.loads((ROOT / "controllers" / "forward" / "results.json").read_text())["cases"]["T_AS"]
+    case = [c for c in safefall.test_cases("forward") if c.name == "T_AS"]
+    results = safefall.evaluate(safefall.load_controller(ROOT / "controllers" / "forward"), "forward", cases=case)
+    got = results["cases"]["T_AS"]
+    assert got["head_hit"] == shipped["head_hit"]
+    assert got["bodies"]["head"]["impact_velocity_mps"] == pytest.approx(
+        shipped["bodies"]["head"]["impact_velocity_mps"], abs=1e-6)
+    assert set(got["rubric"]) == set(shipped["rubric"])
+
+
+def test_evaluate_takes_a_baseline_by_name():
+    case = [c for c in safefall.test_cases("forward") if c.name == "T0"]
+    results = safefall.evaluate("locked", "forward", cases=case)
+    assert results["controller"] == "locked" and results["cases"]["T0"]["head_hit"]
