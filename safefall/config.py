@@ -104,6 +104,10 @@ class AgentConfig:
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
+    critic_layer_norm: bool = False  # not in the thesis: LayerNorm after every hidden layer of the Q- (and V-) nets, a critic that learns faster per sample (Ball et al. 2023)
+    caps_temporal: float = 0.0  # not in the thesis: CAPS temporal smoothness weight, lambda_T ||mu(s) - mu(s')|| in the actor loss (Mysore et al. 2021; agent.loss=fused); 0 = off
+    caps_spatial: float = 0.0  # not in the thesis: CAPS spatial smoothness weight, lambda_S ||mu(s) - mu(s + noise)|| (agent.loss=fused); 0 = off
+    caps_sigma: float = 0.02  # CAPS spatial noise std, a fraction of each input's max |value| (Appendix A's 2 %)
 
 
 @dataclass
@@ -271,6 +275,11 @@ def validate(cfg: Any) -> None:
     positive("agent.rewrite_horizon", a.rewrite_horizon, strict=False)
     if not 0 <= a.policy_average_tau <= 1:
         raise ConfigError(f"agent.policy_average_tau={a.policy_average_tau!r} must be in [0, 1] (0 = off)")
+    for key in ("caps_temporal", "caps_spatial", "caps_sigma"):
+        positive(f"agent.{key}", a[key], strict=False)
+    if (a.caps_temporal > 0 or a.caps_spatial > 0) and a.loss != "fused":
+        raise ConfigError(f"agent.caps_temporal / agent.caps_spatial need agent.loss=fused (got agent.loss={a.loss!r}): "
+                          "TorchRL's SACLoss has no smoothness term")
     if a.batch_size % 2:
         raise ConfigError(f"agent.batch_size={a.batch_size} must be even (each of the two Q-nets trains on half)")
     if a.batch_size > a.buffer_size:

@@ -106,3 +106,26 @@ def test_the_policy_average_moves_tau_of_the_way_to_the_actor_at_each_update():
 def test_a_policy_average_rate_outside_0_1_is_refused():
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         PolicyAverage(_small_actor(), 1.5)
+
+
+@pytest.mark.parametrize("loss_kind", ["torchrl", "fused"])
+def test_critic_layer_norm_normalises_every_hidden_layer_of_the_critics_only(loss_kind):
+    from omegaconf import OmegaConf
+    from torch import nn
+    from torchrl.data import Bounded
+
+    from safefall.config import AgentConfig
+    from safefall.learning.agent import make_loss_module, make_sac_agent
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16, critic_layer_norm=True, loss=loss_kind))
+    actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(97), cfg)
+    assert sum(isinstance(m, nn.LayerNorm) for m in q.modules()) == 2
+    assert sum(isinstance(m, nn.LayerNorm) for m in v.modules()) == 2
+    assert not any(isinstance(m, nn.LayerNorm) for m in actor.modules())
+    loss, _ = make_loss_module(actor, q, v, cfg, 8, 0.0)
+    from tensordict import TensorDict
+    n = 8
+    batch = TensorDict({"observation": torch.randn(n, 97), "action": torch.rand(n, 8) * 2 - 1,
+                        ("next", "observation"): torch.randn(n, 97), ("next", "reward"): torch.randn(n, 1),
+                        ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
+                        ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
+    assert torch.isfinite(loss(batch)["loss_qvalue"])

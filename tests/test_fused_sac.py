@@ -152,3 +152,33 @@ def test_the_actor_and_the_critics_learn_at_their_own_rates(kind):
     actor_size = sum(p.numel() for p in actor.parameters())
     assert lrs == [3e-4, 1e-3, 3e-4] and sizes[0] == actor_size and sizes[2] == 1
     assert sizes[1] == sum(p.numel() for n, p in loss.named_parameters() if n != "log_alpha") - actor_size
+
+
+def test_caps_smoothness_is_zero_for_a_constant_policy_input_and_trains_only_the_actor():
+    """CAPS (agent.caps_temporal): ||mu(s) - mu(s')|| vanishes when s' = s and otherwise reaches
+    the actor alone."""
+    _, loss, _, _ = _fused(caps_temporal=1.0)
+    same = _batch()
+    same["next", "observation"] = same["observation"].clone()
+    assert float(loss(same)["loss_smoothness"]) == 0.0
+    out = loss(_batch())
+    assert float(out["loss_smoothness"]) > 0.0
+    loss.zero_grad()
+    loss.smoothness(_batch()["observation"], _batch()["next", "observation"],
+                    loss.mean_action(_batch()["observation"])).backward()
+    touched = {name.split(".")[0] for name, p in loss.named_parameters() if p.grad is not None and p.grad.abs().sum() > 0}
+    assert touched == {"actor_net"}
+
+
+def test_caps_spatial_noise_scales_with_each_inputs_range():
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, batch_size=16, loss="fused", caps_spatial=1.0, caps_sigma=0.02))
+    scale = torch.rand(OBS) * 100 + 0.01
+    actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), scale, cfg)
+    loss, _ = make_loss_module(actor, q, v, cfg, ACT, 0.0, input_scale=scale)
+    assert torch.allclose(loss._caps_noise, 0.02 * scale)
+
+
+def test_caps_with_torchrls_loss_is_rejected(make_cfg):
+    from safefall.config import ConfigError, validate
+    with pytest.raises(ConfigError, match="agent.loss=fused"):
+        validate(make_cfg("agent.caps_temporal=0.1"))

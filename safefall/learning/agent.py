@@ -67,9 +67,13 @@ def input_scaled_init_(layer: nn.Linear, max_abs: torch.Tensor) -> None:
         layer.weight.copy_((torch.rand_like(layer.weight) * 2 - 1) * bound)
 
 
-def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | None, device) -> MLP:
-    net = MLP(in_features=in_features, out_features=out_features, num_cells=[int(cfg.hidden_units)] * int(cfg.hidden_layers),
-              activation_class=nn.ReLU, device=device)
+def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | None, device,
+         layer_norm: bool = False) -> MLP:
+    """2 x 512 ReLU by default (Table 1); ``layer_norm`` puts a LayerNorm before every ReLU."""
+    units = int(cfg.hidden_units)
+    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": units}} if layer_norm else {}
+    net = MLP(in_features=in_features, out_features=out_features, num_cells=[units] * int(cfg.hidden_layers),
+              activation_class=nn.ReLU, device=device, **norm)
     if scale is not None and cfg.input_scaled_init:
         first = next(m for m in net.modules() if isinstance(m, nn.Linear))
         input_scaled_init_(first, scale)
@@ -82,6 +86,7 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
     obs_dim = int(input_scale.numel())
     act_dim = int(action_spec.shape[-1])
     q_scale = torch.cat([input_scale, action_spec.space.high.abs().reshape(-1).to(input_scale)])
+    critic_norm = bool(cfg.get("critic_layer_norm", False))
     actor_net = nn.Sequential(_mlp(obs_dim, 2 * act_dim, cfg, input_scale, device),
                               NormalParamExtractor(scale_mapping="clamped_exp"))
     actor = ProbabilisticActor(
@@ -94,14 +99,14 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
     class _QNet(nn.Module):
         def __init__(self):
             super().__init__()
-            self.mlp = _mlp(obs_dim + act_dim, 1, cfg, q_scale, device)
+            self.mlp = _mlp(obs_dim + act_dim, 1, cfg, q_scale, device, critic_norm)
 
         def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
             return self.mlp(torch.cat([obs, action], -1))
 
     qvalue = ValueOperator(_QNet(), in_keys=[obs_key, "action"])
     v1 = cfg.get("version", "v1") == "v1"
-    value = ValueOperator(_mlp(obs_dim, 1, cfg, input_scale, device), in_keys=[obs_key]) if v1 else None
+    value = ValueOperator(_mlp(obs_dim, 1, cfg, input_scale, device, critic_norm), in_keys=[obs_key]) if v1 else None
     return actor, qvalue, value
 
 
@@ -110,11 +115,13 @@ def target_entropy(per_actuator: float, n_actuators: int) -> float:
     return float(per_actuator) * int(n_actuators)
 
 
-def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
-                     min_entropy_per_actuator: float) -> tuple[SACLoss, SoftUpdate]:
+def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entropy_per_actuator: float,
+                     input_scale: torch.Tensor | None = None) -> tuple[SACLoss, SoftUpdate]:
     """The SAC loss (v1: Eq. 3.2-3.9; v2 without V, ``agent.version``) and the Polyak update of its
     targets (tau, Table 1): TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one
-    (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`) on the same networks."""
+    (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`) on the same networks. The fused loss
+    also takes CAPS smoothness terms (``agent.caps_*``), whose spatial noise is scaled by
+    ``input_scale`` (each input's max |value|; ones if not given)."""
     v2 = cfg.get("version", "v1") == "v2"
     if v2 != (value is None):
         raise ValueError("SAC v1 needs the state-value network and v2 none: build both with the same agent.version")
@@ -126,7 +133,10 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int,
         loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
                             alpha_init=float(cfg.alpha_init) / n_actuators,
                             target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
-                            gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high)
+                            gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,
+                            caps_temporal=float(cfg.get("caps_temporal", 0.0)),
+                            caps_spatial=float(cfg.get("caps_spatial", 0.0)),
+                            caps_sigma=float(cfg.get("caps_sigma", 0.02)), input_scale=input_scale)
         return loss, FusedSoftUpdate(loss, tau=float(cfg.tau))
     loss = SACLoss(
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",

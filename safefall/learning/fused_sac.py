@@ -17,6 +17,11 @@ Where it differs from TorchRL's v1 loss (both are readings of the thesis):
 * the actor loss reads the Q-nets through detached parameters (``torch.func.functional_call``),
   so its gradient reaches only the actor, as TorchRL's does.
 
+Not in the thesis, off by default: CAPS (Mysore et al. 2021, ``agent.caps_temporal`` /
+``agent.caps_spatial``) adds the mean action's change from s to s' and to a perturbed s to the
+actor loss (``loss_actor`` includes it; ``loss_smoothness`` logs it alone), a lever against the
+bang-bang commands that shake the joints above 10 Hz (rubric E4).
+
 The entropy mapping is ``agent.py``'s: log-probabilities summed over the M actuators,
 ``target_entropy = M x H_min``, alpha on TorchRL's scale (the thesis's / M).
 """
@@ -40,7 +45,8 @@ class FusedSACLoss(LossModule):
 
     def __init__(self, actor_net: nn.Module, q1: nn.Module, q2: nn.Module, value_net: nn.Module | None, *,
                  alpha_init: float, target_entropy: float, gamma: float, action_low: torch.Tensor,
-                 action_high: torch.Tensor):
+                 action_high: torch.Tensor, caps_temporal: float = 0.0, caps_spatial: float = 0.0,
+                 caps_sigma: float = 0.02, input_scale: torch.Tensor | None = None):
         super().__init__()
         self.actor_net = actor_net  # obs -> (loc, scale), shared with the policy module
         self.q1, self.q2 = q1, q2  # twin critics (obs, action) -> Q, independently initialised
@@ -55,14 +61,39 @@ class FusedSACLoss(LossModule):
         self.gamma = float(gamma)
         self.register_buffer("_mid", (action_high + action_low) / 2)
         self.register_buffer("_half", (action_high - action_low) / 2)
+        # CAPS (Mysore et al. 2021), not in the thesis: smoothness of the mean action in time and in
+        # the inputs, added to the actor loss; off (0) by default
+        self.caps_temporal, self.caps_spatial = float(caps_temporal), float(caps_spatial)
+        obs_dim = next(m for m in actor_net.modules() if isinstance(m, nn.Linear)).in_features
+        scale = torch.ones(obs_dim) if input_scale is None else torch.as_tensor(input_scale, dtype=torch.float32)
+        self.register_buffer("_caps_noise", float(caps_sigma) * scale.reshape(-1), persistent=False)
 
-    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """A reparameterised tanh-Gaussian action and its log-probability, summed over actuators."""
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The policy's mean action, tanh of the Gaussian's mean (what the thesis tests, 4.2)."""
+        return self._mid + self._half * torch.tanh(self.actor_net(obs)[0])
+
+    def smoothness(self, obs: torch.Tensor, next_obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """CAPS: lambda_T ||mu(s) - mu(s')|| + lambda_S ||mu(s) - mu(s + eps)||, eps ~ N(0, sigma x max|input|),
+        averaged over the batch (Mysore et al. 2021, Eq. 5-6)."""
+        total = torch.zeros((), device=obs.device)
+        if self.caps_temporal > 0:
+            total = total + self.caps_temporal * (mean - self.mean_action(next_obs)).norm(dim=-1).mean()
+        if self.caps_spatial > 0:
+            near = obs + torch.randn_like(obs) * self._caps_noise
+            total = total + self.caps_spatial * (mean - self.mean_action(near)).norm(dim=-1).mean()
+        return total
+
+    def sample(self, obs: torch.Tensor, with_mean: bool = False):
+        """A reparameterised tanh-Gaussian action and its log-probability, summed over actuators
+        (and, ``with_mean``, the mean action of the same forward pass)."""
         loc, scale = self.actor_net(obs)
         u = loc + scale * torch.randn_like(loc)
         log_prob = (-0.5 * ((u - loc) / scale) ** 2 - scale.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
         log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1) - self._half.log().sum()
-        return self._mid + self._half * torch.tanh(u), log_prob
+        action = self._mid + self._half * torch.tanh(u)
+        if with_mean:
+            return action, log_prob, self._mid + self._half * torch.tanh(loc)
+        return action, log_prob
 
     def _min_q_frozen(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """min(Q1, Q2) differentiable in the action only."""
@@ -88,7 +119,8 @@ class FusedSACLoss(LossModule):
         # constant factor irrelevant)
         loss_q = (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
                   + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
-        new_action, log_prob = self.sample(obs)
+        caps = self.caps_temporal > 0 or self.caps_spatial > 0
+        new_action, log_prob, *mean = self.sample(obs, with_mean=caps)
         min_q = self._min_q_frozen(obs, new_action)
         if self.value is None:
             loss_v = torch.zeros((), device=obs.device)
@@ -96,8 +128,10 @@ class FusedSACLoss(LossModule):
             v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
             loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
         loss_actor = (alpha.detach() * log_prob - min_q).mean()  # Eq. 3.8
+        loss_smooth = self.smoothness(obs, next_obs, mean[0]) if caps else torch.zeros((), device=obs.device)
         loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()  # Eq. 3.9
-        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_value": loss_v,
+        return TensorDict({"loss_actor": loss_actor + loss_smooth, "loss_smoothness": loss_smooth.detach(),
+                           "loss_qvalue": loss_q, "loss_value": loss_v,
                            "loss_alpha": loss_alpha, "alpha": alpha.detach(),
                            "entropy": -log_prob.detach().mean()}, [])
 

@@ -63,7 +63,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         min_entropy = float(cfg.direction.min_entropy)  # -1 per action dimension by default (conf/env_agent/gym.yaml)
     action_spec = env.action_spec_unbatched
     actor, qvalue, value = make_sac_agent(action_spec, input_scale, cfg.agent, device)
-    loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy)
+    loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy,
+                                            input_scale)
     optimizer = make_optimizer(loss, cfg.agent)
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon)
@@ -207,7 +208,7 @@ def evaluate_gym(env, actor, episodes: int, device) -> float:
 
 
 LOSSES = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
-LOGGED = (*LOSSES, "alpha", "entropy")
+LOGGED = (*LOSSES, "alpha", "entropy", "loss_smoothness")
 
 
 def make_update(loss, optimizer, target_update, compile: bool = False):
