@@ -16,6 +16,7 @@ def env():
     env.close()
 
 
+@pytest.mark.filterwarnings("ignore:.*infinity")  # an unbounded Box is what the 97 inputs are
 def test_it_passes_gymnasiums_env_checker(env):
     check_env(env.unwrapped, skip_render_check=True)
 
