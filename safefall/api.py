@@ -23,7 +23,7 @@ from torchrl.envs import TransformedEnv
 
 from safefall.config import ControllerConfig, EnvConfig, TaskConfig, as_dataclass, fall_sampler
 from safefall.learning.factory import make_environment
-from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec, load_falls
+from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec
 from safefall.simulation.falls import test_cases as _test_cases
 
 #: what ``evaluate`` accepts as a policy: a TorchRL module (or any callable TensorDict ->
@@ -60,9 +60,16 @@ def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 
     rate). ``overrides`` are ``env.*`` keys (``env_config``)."""
     _check_direction(direction)
     cfg = env_config(**overrides)
+    return fall_env(cfg, fall_sampler(direction, cfg), num_envs=num_envs, control_hz=control_hz, seed=seed)
+
+
+def fall_env(cfg, falls, *, num_envs: int, control_hz: float, seed: int | None = None,
+             record_head_acceleration: bool = True) -> TransformedEnv:
+    """The transformed fall env of ``cfg`` at ``control_hz``, keeping the configured physics step
+    (or a finer one: 1 ms at 1 kHz); what ``make_env`` and the Gymnasium env build."""
     substeps = max(1, round(cfg.control_hz * cfg.substeps / control_hz))
-    return make_environment(cfg, fall_sampler(direction, cfg), num_envs=num_envs, control_hz=control_hz,
-                            substeps=substeps, seed=seed)
+    return make_environment(cfg, falls, num_envs=num_envs, control_hz=control_hz, substeps=substeps, seed=seed,
+                            record_head_acceleration=record_head_acceleration)
 
 
 def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
@@ -111,7 +118,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     cfg = OmegaConf.create({"env": env_config(**overrides), "task": OmegaConf.structured(TaskConfig(name="evaluate")),
                             "direction": {"name": direction}, "seed": int(seed), "device": device,
                             "controller": OmegaConf.structured(ControllerConfig(name="policy")),
-                            "baseline": baseline, "cases": None})
+                            "baseline": baseline, "cases": str(cases) if isinstance(cases, (str, Path)) else None})
     cfg.task.control_hz = float(control_hz)
     cfg.task.substeps = 1
     if isinstance(policy, (str, Path)) and str(policy) in ("locked", "freed"):
@@ -125,19 +132,12 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     else:
         raise TypeError(f"policy must be a TorchRL module or callable, a controller path, or 'locked' / 'freed'; "
                         f"got {type(policy).__name__}")
-    if cases is None:
-        falls = ev.evaluation_falls(cfg)
-    elif isinstance(cases, (str, Path)):
-        falls = load_falls(cases)
-    else:
+    falls = None  # the nine test cases or cfg.cases' file (ev.evaluation_falls)
+    if cases is not None and not isinstance(cases, (str, Path)):
         falls = list(cases)
         if not falls or not all(isinstance(f, FallSpec) for f in falls):
             raise TypeError("cases must be a non-empty list of FallSpec, a falls file, or None (the nine test cases)")
-    results = ev.evaluate_controller(cfg, controller, falls)
-    if baseline and baseline != controller.name:
-        base_cfg = OmegaConf.merge(cfg, {"controller": {"name": baseline}})
-        results["baseline"] = ev.evaluate_controller(base_cfg, ev.make_controller(base_cfg), falls)
-    return results
+    return ev.evaluate(cfg, controller, falls)
 
 
 def _mean_action(policy: Callable[[TensorDictBase], TensorDictBase]) -> Callable[[TensorDictBase], TensorDictBase]:

@@ -61,9 +61,8 @@ class ExoFallEnv(gymnasium.Env):
 
     def __init__(self, direction: str = "forward", control_hz: float = 100.0, render_mode: str | None = None,
                  **overrides: Any):
-        from safefall.api import _check_direction, env_config
+        from safefall.api import _check_direction, env_config, fall_env
         from safefall.config import fall_sampler
-        from safefall.learning.factory import make_environment
 
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported; valid choices: [None] "
@@ -72,9 +71,7 @@ class ExoFallEnv(gymnasium.Env):
         cfg = env_config(**overrides)
         self.direction = direction
         self._source = _ChosenOrSampled(fall_sampler(direction, cfg))
-        substeps = max(1, round(cfg.control_hz * cfg.substeps / control_hz))
-        self._env = make_environment(cfg, self._source, num_envs=1, control_hz=control_hz, substeps=substeps,
-                                     record_head_acceleration=False)
+        self._env = fall_env(cfg, self._source, num_envs=1, control_hz=control_hz, record_head_acceleration=False)
         obs_dim = int(self._env.observation_spec["observation"].shape[-1])
         self.observation_space = spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (len(ACTUATED_JOINTS),), np.float32)

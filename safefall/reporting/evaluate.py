@@ -206,12 +206,12 @@ def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec])
             "seed": int(cfg.seed), "cases": out, "summary": summary(out)}
 
 
-def evaluate(cfg: Any, controller: Controller | None = None) -> dict[str, Any]:
-    """The nine-case (or file) evaluation of ``cfg.controller`` as the results.json dict; with
-    ``baseline`` (locked by default) the baseline's evaluation of the same falls sits under
-    ``"baseline"`` for the comparison figures."""
+def evaluate(cfg: Any, controller: Controller | None = None, falls: list[FallSpec] | None = None) -> dict[str, Any]:
+    """The nine-case (or file, or ``falls``) evaluation of ``cfg.controller`` as the results.json
+    dict; with ``baseline`` (locked by default) the baseline's evaluation of the same falls sits
+    under ``"baseline"`` for the comparison figures."""
     controller = controller or make_controller(cfg)
-    falls = evaluation_falls(cfg)
+    falls = evaluation_falls(cfg) if falls is None else falls
     results = evaluate_controller(cfg, controller, falls)
     baseline = cfg.get("baseline")
     if baseline and baseline != controller.name:
