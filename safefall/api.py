@@ -23,7 +23,7 @@ from torchrl.envs import TransformedEnv
 
 from safefall.config import ControllerConfig, EnvConfig, TaskConfig, as_dataclass, fall_sampler
 from safefall.learning.factory import make_environment
-from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec
+from safefall.simulation.falls import FallsConfig, FallSpec, check_direction
 from safefall.simulation.falls import test_cases as _test_cases
 
 #: what ``evaluate`` accepts as a policy: a TorchRL module (or any callable TensorDict ->
@@ -45,11 +45,6 @@ def env_config(**overrides: Any):
     return cfg
 
 
-def _check_direction(direction: str) -> None:
-    if direction not in DIRECTIONS:
-        raise ValueError(f"unknown direction {direction!r}; valid choices: {list(DIRECTIONS)}")
-
-
 def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 100.0, seed: int | None = None,
              **overrides: Any) -> TransformedEnv:
     """The transformed env training uses: ``num_envs`` falls of ``direction`` drawn from the training
@@ -58,7 +53,7 @@ def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 
 
     ``control_hz`` keeps the training physics step (5 ms) or a finer one (1 ms at 1 kHz, the test
     rate). ``overrides`` are ``env.*`` keys (``env_config``)."""
-    _check_direction(direction)
+    check_direction(direction)
     cfg = env_config(**overrides)
     return fall_env(cfg, fall_sampler(direction, cfg), num_envs=num_envs, control_hz=control_hz, seed=seed)
 
@@ -75,7 +70,7 @@ def fall_env(cfg, falls, *, num_envs: int, control_hz: float, seed: int | None =
 def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
     """The nine test cases of section 4.2 (T0, T_M-, T_M+, T_F-, T_F+, T_L, T_R, T_AS, T_AB) as
     ``FallSpec``s, for the training ranges of ``env.falls`` (``overrides``, as in ``make_env``)."""
-    _check_direction(direction)
+    check_direction(direction)
     return _test_cases(direction, as_dataclass(FallsConfig, env_config(**overrides).falls))
 
 
@@ -114,7 +109,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     policy that brings no env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
-    _check_direction(direction)
+    check_direction(direction)
     cfg = OmegaConf.create({"env": env_config(**overrides), "task": OmegaConf.structured(TaskConfig(name="evaluate")),
                             "direction": {"name": direction}, "seed": int(seed), "device": device,
                             "controller": OmegaConf.structured(ControllerConfig(name="policy")),

@@ -16,7 +16,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.simulation.actuation import MotorConfig
 from safefall.learning.agent import SAC_VERSIONS
-from safefall.simulation.falls import DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
+from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.reward import RewardWeights
 from safefall.reporting.rubric import RubricConfig
@@ -63,9 +63,9 @@ class GymEnvConfig:
 
 @dataclass
 class DirectionConfig:
-    name: str = MISSING  # forward | backward (fall axis 0 or 180 deg)
-    min_entropy: float = MISSING  # minimum entropy per actuator, H_min (Table 1: 0.0 forward, -0.5 backward)
-    thesis_steps: int = MISSING  # environment steps the thesis trained for (874,400 / 1,714,400)
+    name: str = MISSING  # forward | left | backward | right (fall axis 0, 90, 180, 270 deg) | any (the full circle)
+    min_entropy: float = MISSING  # minimum entropy per actuator, H_min (Table 1: 0.0 forward, -0.5 backward; conf/direction/ for the others)
+    thesis_steps: int = MISSING  # environment steps preset=thesis trains (the thesis's 874,400 forward / 1,714,400 backward)
 
 
 @dataclass
@@ -256,7 +256,7 @@ def validate(cfg: Any) -> None:
         if missing:
             raise ConfigError(f"missing value for {', '.join(missing)} (set it on the command line, e.g. "
                               f"{missing[0]}=..., or in its conf/ group file)")
-    choice("direction.name", cfg.direction.name, DIRECTIONS)
+    choice("direction.name", cfg.direction.name, DIRECTION_CHOICES)
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)

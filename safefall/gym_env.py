@@ -29,7 +29,7 @@ import torch
 from gymnasium import spaces
 from torchrl.envs.utils import step_mdp
 
-from safefall.simulation.falls import FallSpec
+from safefall.simulation.falls import FallSpec, check_direction
 from safefall.simulation.model import ACTUATED_JOINTS, PART_NAMES
 from safefall.simulation.reward import TERMS
 
@@ -61,13 +61,13 @@ class ExoFallEnv(gymnasium.Env):
 
     def __init__(self, direction: str = "forward", control_hz: float = 100.0, render_mode: str | None = None,
                  **overrides: Any):
-        from safefall.api import _check_direction, env_config, fall_env
+        from safefall.api import env_config, fall_env
         from safefall.config import fall_sampler
 
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported; valid choices: [None] "
                              "(films of a fall: python run.py task=render)")
-        _check_direction(direction)
+        check_direction(direction)
         cfg = env_config(**overrides)
         self.direction = direction
         self._source = _ChosenOrSampled(fall_sampler(direction, cfg))

@@ -72,8 +72,10 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
     controllers = [make_controller(cfg)]
     if cfg.generalise.baseline and (b := _baseline(cfg)) is not None:
         controllers.append(b)
+    sweeps = []
     for controller in controllers:
         sweep = generalise(cfg, controller)
+        sweeps.append(sweep)
         name = f"generalise_{controller.name}"
         write_sweep(sweep, out, name)
         for quantity in ("head_max_force_N", "head_impact_velocity_mps"):
@@ -82,6 +84,13 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
         print(f"{controller.name}: {s['falls']} falls at {sweep['control_hz']:g} Hz in {sweep['wall_clock_s']:.1f} s; "
               f"head hits {s['head_hits']} ({s['head_hit_rate']:.0%})")
         print(format_off_axis(off_axis_head_hits(sweep, direction_axis(cfg.direction.name))))
+    if len(sweeps) == 2:  # the fall-direction report: the controller against the baseline all the way round
+        from safefall.reporting.directions import compare, format_report, polar_figure
+
+        report = compare(*sweeps)
+        write_json_atomic(out / "directions.json", report)
+        save(polar_figure(report), out / "figures" / "directions.png")
+        print(format_report(report))
     print(f"sweep written to {out}")
 
 

@@ -50,7 +50,7 @@ def test_wrong_types_are_rejected_at_composition(make_cfg):
 def test_a_direction_outside_the_group_is_rejected(make_cfg):
     cfg = make_cfg()
     OmegaConf.update(cfg, "direction.name", "sideways")
-    with pytest.raises(ConfigError, match=r"direction.name='sideways'.*\['backward', 'forward'\]"):
+    with pytest.raises(ConfigError, match=r"direction.name='sideways'.*\['any', 'backward', 'forward', 'left', 'right'\]"):
         validate(cfg)
 
 

@@ -192,3 +192,17 @@ def test_every_output_is_declared_once():
     assert declared == spec_keys
     assert declared <= set(td.keys(True, True))
     assert env.reward_spec.shape == (2, OUTPUTS["reward"])
+
+
+@pytest.mark.parametrize("direction,sign", [("left", 1.0), ("right", -1.0)])
+def test_sideways_falls_start_tilted_and_moving_toward_the_pilots_side(direction, sign):
+    (t0,) = test_cases(direction)[:1]
+    env = FallEnv(FixedFalls([t0]), 1)
+    env.reset()
+    m, d = env.models[0], env.datas[0]
+    up = d.xmat[m.body("pelvis").id].reshape(3, 3)[:, 2]
+    assert np.degrees(np.arccos(up[2])) == pytest.approx(10.0) and sign * up[1] > 0 and abs(up[0]) < 1e-9
+    np.testing.assert_allclose(d.qvel[:3], [0.0, sign * 0.4, 0.0], atol=1e-12)
+    y0 = d.subtree_com[0, 1]
+    env.rollout(30, auto_reset=False, tensordict=env.reset())  # random actions for 0.3 s
+    assert sign * (d.subtree_com[0, 1] - y0) > 0.05  # the body falls toward that side

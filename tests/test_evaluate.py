@@ -94,3 +94,17 @@ def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
     for part in ("cases", "summary"):
         assert again[part] == saved[part], part
     assert again["baseline"]["cases"] == saved["baseline"]["cases"]
+
+
+def test_a_right_fall_is_the_mirror_image_of_a_left_fall():
+    """The model is left-right symmetric, so locked's right T0 / T_AS must land as its left ones do
+    (and right T_R as left T_L): a check on the sideways directions and on the model at once."""
+    import safefall
+
+    cases = lambda d: [c for c in safefall.test_cases(d) if c.name in ("T0", "T_L", "T_R", "T_AS")]  # noqa: E731
+    left = safefall.evaluate("locked", "left", cases("left"), control_hz=100)["cases"]
+    right = safefall.evaluate("locked", "right", cases("right"), control_hz=100)["cases"]
+    for l_name, r_name in (("T0", "T0"), ("T_AS", "T_AS"), ("T_L", "T_R"), ("T_R", "T_L")):
+        for cat, impact in left[l_name]["categories"].items():
+            assert right[r_name]["categories"][cat]["max_force_N"] == pytest.approx(impact["max_force_N"], rel=0.02, abs=1.0)
+    assert left["T0"]["categories"]["pelvis_thighs_upper_arms"]["max_force_N"] > 1000  # it does land on its side

@@ -10,7 +10,7 @@ from safefall.simulation.falls import (ARM_POSES, TEST_CASE_NAMES, FallFileError
 from safefall.simulation.model import COCONTRACTED_JOINTS, joint_ranges_deg
 
 
-@pytest.mark.parametrize("direction,axis", [("forward", 0.0), ("backward", 180.0)])
+@pytest.mark.parametrize("direction,axis", [("forward", 0.0), ("backward", 180.0), ("left", 90.0), ("right", 270.0)])
 def test_sampler_stays_in_the_training_ranges(direction, axis):
     falls = FallSampler(direction).sample(np.random.default_rng(0), 300)
     d = np.array([f.direction_deg for f in falls])
@@ -93,13 +93,22 @@ def test_bad_mix_shares_are_refused_with_the_name():
 
 
 def test_unknown_direction_names_the_valid_choices():
-    with pytest.raises(ValueError, match=r"unknown direction 'sideways'.*\['backward', 'forward'\]"):
+    with pytest.raises(ValueError, match=r"unknown direction 'sideways'.*\['forward', 'left', 'backward', 'right', 'any'\]"):
         FallSampler("sideways")
     with pytest.raises(ValueError, match="valid choices"):
-        test_cases("left")
+        test_cases("up")
 
 
-@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_any_direction_draws_falls_all_the_way_round_with_the_other_ranges_unchanged():
+    falls = FallSampler("any").sample(np.random.default_rng(0), 2000)
+    d = np.array([f.direction_deg for f in falls]) % 360.0
+    quarters = np.histogram(d, bins=4, range=(0.0, 360.0))[0] / len(d)
+    assert np.all(np.abs(quarters - 0.25) < 0.04)
+    tilt = np.array([f.tilt_deg for f in falls])
+    assert tilt.min() >= 5.0 and tilt.max() <= 15.0
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward", "left", "right"])
 def test_nine_test_cases_are_named_as_in_the_thesis(direction):
     assert [c.name for c in test_cases(direction)] == list(TEST_CASE_NAMES)
     assert TEST_CASE_NAMES == ("T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB")
@@ -120,7 +129,7 @@ def _changed(case: FallSpec, t0: FallSpec) -> set[str]:
     return {k for k in a if k != "name" and a[k] != b[k]}
 
 
-@pytest.mark.parametrize("direction", ["forward", "backward"])
+@pytest.mark.parametrize("direction", ["forward", "backward", "left", "right"])
 def test_each_case_changes_one_feature_of_t0(direction):
     cases = {c.name: c for c in test_cases(direction)}
     t0 = cases["T0"]
@@ -132,9 +141,27 @@ def test_each_case_changes_one_feature_of_t0(direction):
     assert (hard.tilt_deg, hard.velocity_mps, hard.angular_velocity_radps) == (15, 0.5, 1.0)
     assert _changed(cases["T_L"], t0) == _changed(cases["T_R"], t0) == {"direction_deg"}
     assert abs(cases["T_L"].direction_deg - t0.direction_deg) == abs(cases["T_R"].direction_deg - t0.direction_deg) == 15
-    # T_L falls toward the pilot's left (+y): the direction's sine is positive
-    assert np.sin(np.radians(cases["T_L"].direction_deg)) > 0 > np.sin(np.radians(cases["T_R"].direction_deg))
+    if direction in ("forward", "backward"):  # T_L falls toward the pilot's left (+y): the direction's sine is positive
+        assert np.sin(np.radians(cases["T_L"].direction_deg)) > 0 > np.sin(np.radians(cases["T_R"].direction_deg))
     assert _changed(cases["T_AS"], t0) == _changed(cases["T_AB"], t0) == {"arms"}
+
+
+def test_sideways_cases_turn_as_forward_does_and_keep_its_arm_poses():
+    """Left and right falls: T_L / T_R keep forward's sense of rotation (counter-clockwise / clockwise
+    seen from above), and T_AS / T_AB are the same joint angles as forward's."""
+    forward = {c.name: c for c in test_cases("forward")}
+    for direction, axis, t_l, t_r in (("left", 90.0, 105.0, 75.0), ("right", 270.0, 285.0, 255.0)):
+        cases = {c.name: c for c in test_cases(direction)}
+        assert (cases["T0"].direction_deg, cases["T_L"].direction_deg, cases["T_R"].direction_deg) == (axis, t_l, t_r)
+        assert cases["T_AS"].arms == forward["T_AS"].arms and cases["T_AB"].arms == forward["T_AB"].arms
+
+
+def test_any_direction_tests_the_four_directions_cases_together():
+    cases = test_cases("any")
+    assert len(cases) == 36 == len({c.name for c in cases})
+    assert cases[0].name == "forward_T0" and cases[-1].name == "right_T_AB"
+    assert {c.direction_deg for c in cases if c.name.endswith("_T0")} == {0.0, 90.0, 180.0, 270.0}
+    assert [c.to_dict() | {"name": "x"} for c in cases[9:18]] == [c.to_dict() | {"name": "x"} for c in test_cases("left")]
 
 
 def test_arm_poses_follow_reference_facts():

@@ -224,14 +224,15 @@ def format_table(results: dict[str, Any]) -> str:
     """A terminal table: per case, head hit and impact velocity, and the max force per category."""
     def v(x):
         return "   -" if x is None else f"{x:4.2f}"
-    head = (f"{'case':6s} {'head':>5s} {'head v':>7s} {'head F':>8s} {'HIC15':>6s} {'peak g':>6s} {'torso/waist F':>14s} "
+    w = max([6, *map(len, results["cases"])])  # any's cases are "backward_T_AB" long
+    head = (f"{'case':{w}s} {'head':>5s} {'head v':>7s} {'head F':>8s} {'HIC15':>6s} {'peak g':>6s} {'torso/waist F':>14s} "
             f"{'pelvis/thigh/u.arm F':>21s} {'shin/knee/l.arm F':>18s}")
     lines = [f"controller={results['controller']} direction={results['direction']} "
              f"control={results['control_hz']:g} Hz", head, "-" * len(head)]
     for name, c in results["cases"].items():
         cat = c["categories"]
         hd = c["bodies"]["head"]
-        lines.append(f"{name:6s} {'HIT' if c['head_hit'] else 'no':>5s} {v(hd['impact_velocity_mps']):>7s} "
+        lines.append(f"{name:{w}s} {'HIT' if c['head_hit'] else 'no':>5s} {v(hd['impact_velocity_mps']):>7s} "
                      f"{cat['head']['max_force_N']:8.0f} {hd.get('hic15', float('nan')):6.0f} "
                      f"{hd.get('peak_acceleration_g', float('nan')):6.1f} {cat['torso_waist']['max_force_N']:14.0f} "
                      f"{cat['pelvis_thighs_upper_arms']['max_force_N']:21.0f} "

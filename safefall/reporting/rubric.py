@@ -225,10 +225,11 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
 def rubric_table(results: dict[str, Any]) -> str:
     """Table 5.1 / 5.2 layout: criteria as rows, cases as columns, and the average."""
     cases = [c for c in results["cases"] if "rubric" in results["cases"][c]]
-    head = f"{'':4s} " + " ".join(f"{c:>5s}" for c in cases) + f" {'avg':>5s}"
+    widths = [max(5, len(c)) for c in cases]  # any's cases are "backward_T_AB" long
+    head = f"{'':4s} " + " ".join(f"{c:>{w}s}" for c, w in zip(cases, widths)) + f" {'avg':>5s}"
     lines = [head]
     for e in CRITERIA:
         scores = [results["cases"][c]["rubric"][e] for c in cases]
-        lines.append(f"{e + '.':4s} " + " ".join(f"{s:5d}" for s in scores) + f" {np.mean(scores):5.1f}")
+        lines.append(f"{e + '.':4s} " + " ".join(f"{s:{w}d}" for s, w in zip(scores, widths)) + f" {np.mean(scores):5.1f}")
     return "\n".join(lines)
 

@@ -236,13 +236,13 @@ def main(argv: list[str] | None = None) -> None:
     generalisation sweep's head-hit rate by angle off the direction's fall axis, per arm pose."""
     import argparse
 
-    from safefall.simulation.falls import DIRECTIONS, direction_axis
+    from safefall.simulation.falls import DIRECTION_CHOICES, direction_axis
 
     parser = argparse.ArgumentParser(prog="python -m safefall.reporting.sweeps", description=main.__doc__)
     sub = parser.add_subparsers(dest="table", required=True)
     oa = sub.add_parser("off-axis", help="head-hit rate by angle off the fall axis")
     oa.add_argument("sweep", type=Path, help="a generalise_<controller>.json")
-    oa.add_argument("direction", choices=sorted(DIRECTIONS))
+    oa.add_argument("direction", choices=DIRECTION_CHOICES)
     oa.add_argument("--bin-deg", type=float, default=15.0)
     args = parser.parse_args(argv)
     if not args.sweep.is_file():

@@ -4,7 +4,9 @@ test cases of section 4.2, and user falls from a YAML/JSON file.
 A :class:`FallSpec` is the task half of an episode's initial state. Angles are in degrees where a
 human writes them (direction, tilt, arm pose); the environment converts. The fall *direction* is
 the angle in the horizontal plane from the pilot's forward axis (+x), counter-clockwise seen from
-above, so +90 deg falls to the pilot's left. Forward falls are 0 +- 15 deg, backward 180 +- 15 deg.
+above, so +90 deg falls to the pilot's left. Forward falls are 0 +- 15 deg, backward 180 +- 15 deg
+(the thesis's two), left 90 +- 15 and right 270 +- 15 deg (its chapter 7's sideways falls), and
+``any`` draws the direction uniformly over the full circle.
 """
 
 from __future__ import annotations
@@ -19,8 +21,13 @@ import yaml
 
 from safefall.simulation.model import COCONTRACTED_JOINTS, joint_ranges_deg
 
-#: Fall axis per trained direction (section 4.1.2, item 1).
-DIRECTIONS: dict[str, float] = {"forward": 0.0, "backward": 180.0}
+#: Fall axis per direction with its own axis: section 4.1.2's two (item 1) and the sideways two of
+#: chapter 7's future work, in counter-clockwise order seen from above.
+DIRECTIONS: dict[str, float] = {"forward": 0.0, "left": 90.0, "backward": 180.0, "right": 270.0}
+#: The direction whose training falls cover the full circle (one policy for every direction).
+ANY = "any"
+#: Every valid ``direction``: the four axes and ``any``.
+DIRECTION_CHOICES: tuple[str, ...] = (*DIRECTIONS, ANY)
 #: Names of the nine test cases, in the order of the thesis's figures (section 4.2).
 TEST_CASE_NAMES: tuple[str, ...] = ("T0", "T_M-", "T_M+", "T_F-", "T_F+", "T_L", "T_R", "T_AS", "T_AB")
 ARM_POSES: tuple[str, ...] = ("mid", "side", "back")
@@ -86,12 +93,23 @@ class FallSpec:
                 "mass_kg": self.mass_kg, "arms": dict(self.arms), "jitter": self.jitter}
 
 
+def check_direction(direction: str) -> str:
+    """``direction`` if it is one of :data:`DIRECTION_CHOICES`; else a ValueError naming them."""
+    if direction not in DIRECTION_CHOICES:
+        raise ValueError(f"unknown direction {direction!r}; valid choices: {list(DIRECTION_CHOICES)}")
+    return direction
+
+
 def direction_axis(direction: str) -> float:
-    """The fall axis of a trained direction, with a clear error for anything else."""
-    try:
-        return DIRECTIONS[direction]
-    except KeyError:
-        raise ValueError(f"unknown direction {direction!r}; valid choices: {sorted(DIRECTIONS)}") from None
+    """The fall axis of a direction (deg); ``any`` has none and reads 0 (forward), the origin its
+    off-axis tables are measured from."""
+    return DIRECTIONS.get(check_direction(direction), 0.0)
+
+
+def direction_halfwidth(direction: str, ranges: FallsConfig) -> float:
+    """How far training falls of ``direction`` turn from its axis (deg): ``ranges``' half-width, or
+    the whole circle (180) for ``any``."""
+    return 180.0 if check_direction(direction) == ANY else float(ranges.direction_halfwidth_deg)
 
 
 def arm_pose(pose: str) -> dict[str, float]:
@@ -123,16 +141,29 @@ def test_cases(direction: str, ranges: FallsConfig | None = None) -> list[FallSp
     """The nine test cases of section 4.2 for a direction; each changes one feature of T0.
 
     T0 is the middle of every training range at 80 kg. T_L / T_R turn the fall direction by the
-    full half-width toward the pilot's left / right (counter-clockwise / clockwise seen from
-    above for a forward fall; for a backward fall "left" is the pilot's left, i.e. 180 - 15 deg).
+    full half-width:
+
+    * forward and backward (the thesis's): toward the pilot's left / right, i.e. counter-clockwise
+      / clockwise seen from above for a forward fall, and 180 - 15 / 180 + 15 deg for a backward one;
+    * left and right (sideways, not in the thesis): the pilot's left or right *is* the fall
+      direction, so T_L / T_R keep forward's sense of rotation, counter-clockwise / clockwise seen
+      from above: left 105 / 75 deg (toward the back / front), right 285 / 255 (front / back).
+
+    The arm poses carry over unchanged: T_AS's and T_AB's are joint angles in the body frame, so in
+    a sideways fall "arms back" still points the arms behind the pilot, not toward the ground.
+
+    ``any`` returns the four directions' cases together (36), named ``"<direction>_<case>"``
+    (``"left_T_AS"``); the others keep the thesis's names (``"T0"`` ... ``"T_AB"``).
     """
+    if check_direction(direction) == ANY:
+        return [replace(case, name=f"{d}_{case.name}") for d in DIRECTIONS for case in test_cases(d, ranges)]
     axis = direction_axis(direction)
     ranges = ranges or FallsConfig()
     mid = lambda r: 0.5 * (r[0] + r[1])  # noqa: E731
     t0 = FallSpec("T0", axis, mid(ranges.tilt_deg), mid(ranges.velocity_mps),
                   mid(ranges.angular_velocity_radps), mid(ranges.mass_kg), arm_pose("mid"))
     # the pilot's left is +y; a backward fall reaches it by turning clockwise from 180 deg
-    left = ranges.direction_halfwidth_deg if direction == "forward" else -ranges.direction_halfwidth_deg
+    left = -ranges.direction_halfwidth_deg if direction == "backward" else ranges.direction_halfwidth_deg
     soft = dict(tilt_deg=ranges.tilt_deg[0], velocity_mps=ranges.velocity_mps[0],
                 angular_velocity_radps=ranges.angular_velocity_radps[0])
     hard = dict(tilt_deg=ranges.tilt_deg[1], velocity_mps=ranges.velocity_mps[1],
@@ -159,7 +190,8 @@ class FallSource(Protocol):
 
 class FallSampler:
     """Training falls of one direction (section 4.1.2): uniform over every range, seeded by the
-    generator the environment passes in, so a seed reproduces the sequence of falls.
+    generator the environment passes in, so a seed reproduces the sequence of falls. For ``any``
+    the direction is uniform over the full circle (-180 to 180 deg) and the other ranges are 4.1.2's.
 
     The total mass (item 4) is drawn uniformly from its range (``randomise_mass``; the middle of
     it otherwise) and travels with the FallSpec, which the env applies at reset.
@@ -188,6 +220,7 @@ class FallSampler:
             raise ValueError(f"named_arms_jitter_deg must be >= 0, got {falls.named_arms_jitter_deg}")
         self.direction = direction
         self.axis_deg = direction_axis(direction)
+        self.halfwidth_deg = direction_halfwidth(direction, falls)
         self.ranges = falls
         self.randomise_mass = bool(randomise_mass)
         self.arms_back_fraction = float(falls.arms_back_fraction)
@@ -206,7 +239,7 @@ class FallSampler:
             # draw only when enabled, so that the default keeps every seed's sequence of falls
             if self.arms_back_fraction > 0.0 and rng.random() < self.arms_back_fraction:
                 arms.update({j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._back_ranges.items()})
-            direction = float(self.axis_deg + rng.uniform(-r.direction_halfwidth_deg, r.direction_halfwidth_deg))
+            direction = float(self.axis_deg + rng.uniform(-self.halfwidth_deg, self.halfwidth_deg))
             strength = [float(rng.uniform(*rng_range)) for rng_range in (r.tilt_deg, r.velocity_mps,
                                                                          r.angular_velocity_radps)]
             if self.strength_diagonal_fraction > 0.0 and rng.random() < self.strength_diagonal_fraction:
