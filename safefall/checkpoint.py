@@ -28,6 +28,9 @@ def write_atomic(path: str | Path, write: Callable[[str], None]) -> Path:
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would leave results unreadable to other users
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

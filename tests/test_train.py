@@ -386,3 +386,16 @@ def test_min_entropy_is_honoured_on_a_gymnasium_task(make_cfg, tmp_path, keep_bu
                    f"train.probe_cache_dir={tmp_path}"), run)
     loss, _ = built["make_loss_module"]
     assert float(loss.target_entropy) == pytest.approx(-0.5)  # one action dimension
+
+
+def test_atomic_writes_get_the_permissions_of_an_ordinary_file(tmp_path):
+    import os
+
+    from safefall.checkpoint import write_json_atomic
+
+    umask = os.umask(0o022)
+    try:
+        mode = write_json_atomic(tmp_path / "r.json", {"a": 1}).stat().st_mode & 0o777
+    finally:
+        os.umask(umask)
+    assert mode == 0o644  # not mkstemp's 0600
