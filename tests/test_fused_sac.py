@@ -31,7 +31,7 @@ def test_the_log_probability_is_the_tanh_normal_one():
     _, loss, _, _ = _fused()
     obs = torch.randn(5, OBS)
     torch.manual_seed(3)
-    action, log_prob = loss.sample(obs)
+    action, log_prob, _ = loss.sample(obs)
     loc, scale = loss.actor_net(obs)
     reference = TanhNormal(loc, scale, low=-1.0, high=1.0).log_prob(action)
     assert torch.allclose(log_prob, reference, atol=1e-3)

@@ -3,8 +3,8 @@
 TorchRL's ``SACLoss`` (``agent.loss=torchrl``, the default and the reference) spends about a third
 of an update on functional-parameter and TensorDict plumbing: it evaluates the actor twice, runs
 the Q-nets through vmap over stacked parameters and rebuilds TensorDicts around every module call
-(``benchmarks/update_speed.py``: 18.8 against 12.1 ms for the same update in bare PyTorch,
-2 x 256, batch 256, one thread). This loss computes the same four objectives on plain tensors, on
+(``benchmarks/update_speed.py``, 2 x 256, batch 256, one thread: TorchRL's update takes about
+1.55x a bare-PyTorch update of the same networks, this one 0.86-1.09x; docs/speed.md has the runs). This loss computes the same four objectives on plain tensors, on
 the very networks ``make_sac_agent`` builds (the actor's parameters are shared with the policy the
 collector and the evaluation run), and returns the same keys, so the training loop, checkpoints
 and optimiser treat both alike.
@@ -83,17 +83,14 @@ class FusedSACLoss(LossModule):
             total = total + self.caps_spatial * (mean - self.mean_action(near)).norm(dim=-1).mean()
         return total
 
-    def sample(self, obs: torch.Tensor, with_mean: bool = False):
-        """A reparameterised tanh-Gaussian action and its log-probability, summed over actuators
-        (and, ``with_mean``, the mean action of the same forward pass)."""
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """A reparameterised tanh-Gaussian action, its log-probability summed over actuators, and
+        the mean action of the same forward pass (what CAPS smooths)."""
         loc, scale = self.actor_net(obs)
         u = loc + scale * torch.randn_like(loc)
         log_prob = (-0.5 * ((u - loc) / scale) ** 2 - scale.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
         log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1) - self._half.log().sum()
-        action = self._mid + self._half * torch.tanh(u)
-        if with_mean:
-            return action, log_prob, self._mid + self._half * torch.tanh(loc)
-        return action, log_prob
+        return self._mid + self._half * torch.tanh(u), log_prob, self._mid + self._half * torch.tanh(loc)
 
     def _min_q_frozen(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """min(Q1, Q2) differentiable in the action only."""
@@ -109,7 +106,7 @@ class FusedSACLoss(LossModule):
         next_obs = batch["next", "observation"]
         with torch.no_grad():
             if self.value is None:  # v2: y = r + gamma (min Q_tar(s', a') - alpha log pi(a'|s'))
-                next_action, next_log_prob = self.sample(next_obs)
+                next_action, next_log_prob, _ = self.sample(next_obs)
                 next_q = torch.min(self.q1_target(next_obs, next_action), self.q2_target(next_obs, next_action))
                 bootstrap = next_q.squeeze(-1) - alpha * next_log_prob
             else:  # Eq. 3.4: bootstrap on the Polyak-averaged state value
@@ -120,7 +117,7 @@ class FusedSACLoss(LossModule):
         loss_q = (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
                   + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
         caps = self.caps_temporal > 0 or self.caps_spatial > 0
-        new_action, log_prob, *mean = self.sample(obs, with_mean=caps)
+        new_action, log_prob, mean = self.sample(obs)
         min_q = self._min_q_frozen(obs, new_action)
         if self.value is None:
             loss_v = torch.zeros((), device=obs.device)
@@ -128,7 +125,7 @@ class FusedSACLoss(LossModule):
             v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
             loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
         loss_actor = (alpha.detach() * log_prob - min_q).mean()  # Eq. 3.8
-        loss_smooth = self.smoothness(obs, next_obs, mean[0]) if caps else torch.zeros((), device=obs.device)
+        loss_smooth = self.smoothness(obs, next_obs, mean) if caps else torch.zeros((), device=obs.device)
         loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()  # Eq. 3.9
         return TensorDict({"loss_actor": loss_actor + loss_smooth, "loss_smoothness": loss_smooth.detach(),
                            "loss_qvalue": loss_q, "loss_value": loss_v,
