@@ -1,0 +1,39 @@
+"""The per-fall oracle: CEM over open-loop motor commands, the reference for what any leg
+controller could save (safefall.reporting.oracle)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from safefall.api import env_config
+from safefall.reporting.oracle import HEAD_HIT_COST, knot_commands, main, save_fall
+from safefall.simulation.falls import test_cases
+
+
+def test_knots_are_interpolated_linearly_over_the_episode_and_clipped():
+    knots = np.array([[[0.0, -2.0], [1.0, 0.0], [0.5, 2.0]]])  # 1 candidate, 3 knots, 2 motors
+    c = knot_commands(knots, 5)
+    assert c.shape == (1, 5, 2)
+    np.testing.assert_allclose(c[0, :, 0], [0.0, 0.5, 1.0, 0.75, 0.5])
+    np.testing.assert_allclose(c[0, :, 1], [-1.0, -1.0, 0.0, 1.0, 1.0])  # clipped to the motors' [-1, 1]
+
+
+def test_a_fall_too_short_to_reach_the_floor_is_saved_at_once_with_zero_cost():
+    cfg = env_config(episode_s=0.1)
+    r = save_fall(cfg, test_cases("forward")[0], population=4, elites=2, iterations=3)
+    assert r["saved"] and r["cost"] == 0.0 and r["iterations"] == 1
+
+
+def test_a_fall_that_starts_lying_down_cannot_be_saved_and_costs_a_head_hit():
+    cfg = env_config(episode_s=0.4)
+    lying = replace(test_cases("forward")[0], name="lying", tilt_deg=88.0, velocity_mps=1.0)
+    r = save_fall(cfg, lying, population=4, elites=2, iterations=2)
+    assert not r["saved"] and r["cost"] >= HEAD_HIT_COST and r["iterations"] == 2
+    assert r["cost"] <= r["freed_cost"]  # the freed command is a candidate: the search never does worse
+
+
+def test_cli_refuses_an_empty_search(capsys):
+    with pytest.raises(SystemExit):
+        main(["forward", "--falls", "0"])
+    assert "--falls must be at least 1" in capsys.readouterr().err
