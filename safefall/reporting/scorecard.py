@@ -1,0 +1,163 @@
+"""A controller's scorecard: every criterion the controllers are judged on, per run, in one table.
+
+A reviewer reads a controller on all of these at once, across seeds, not on the nine cases alone:
+the nine test cases at 1 kHz (head hits, the fastest head impact, torso/waist force against the
+baseline's), the validation falls (the selected checkpoint's head-hit rate and the last one's:
+learning that holds), the computed rubric E1-E6 averaged over the nine cases, and realism (the
+largest excursion past a range end and the peak actuated joint speed, beside the baseline's).
+
+It reads what a training run writes (``results.json`` with its baseline, ``curve.json``): a run
+directory or a shipped controller folder. The bar of issue "Controllers v2" (the thesis's chapter
+5, beaten) is checked where a direction has one (:data:`BARS`); ``*`` marks a miss.
+
+``python -m safefall.reporting.scorecard RUN_DIR [RUN_DIR ...] [--markdown]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
+
+#: Issue "Controllers v2"'s bar per direction: at most this many of the nine cases with a head hit,
+#: every head impact below 3.5 m/s, no case above the baseline's torso/waist force, a validation
+#: head-hit rate at most this (on 4.1.2's uniform falls), the rubric means at least the thesis's,
+#: at most 2 deg past a range end, the last checkpoint within 0.05 of the selected one.
+BARS: dict[str, dict[str, float]] = {
+    "forward": {"head_hits": 1, "validation": 0.10, "E2": 2.6, "E4": 2.6, "E5": 2.3},
+    "backward": {"head_hits": 0, "validation": 0.05, "E2": 3.0, "E4": 3.0, "E5": 2.0},
+}
+HEAD_VELOCITY_BAR_MPS = 3.5
+OVERSHOOT_BAR_DEG = 2.0
+HOLD_BAR = 0.05
+
+
+def _peak(cases: dict[str, Any], metric: str) -> float | None:
+    values = [c["rubric"]["metrics"][metric] for c in cases.values() if "rubric" in c]
+    return float(max(values)) if values else None
+
+
+def scorecard(folder: str | Path) -> dict[str, Any]:
+    """Every criterion of one run (or controller folder), with ``misses``: the bar's criteria it fails."""
+    folder = Path(folder)
+    results_path = folder / "results.json"
+    if not results_path.is_file():
+        raise FileNotFoundError(f"{folder}: no results.json (a training run or task=evaluate writes one)")
+    r = json.loads(results_path.read_text())
+    cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
+    force = lambda c: c["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
+    card: dict[str, Any] = {
+        "run": str(folder), "direction": r["direction"], "controller": r["controller"],
+        "head_hits": r["summary"]["head_hits"], "cases": r["summary"]["cases"],
+        "max_head_impact_velocity_mps": r["summary"]["max_head_impact_velocity_mps"],
+        "torso_waist_above_baseline": sum(force(c) > force(base[n]) for n, c in cases.items() if n in base) if base else None,
+        "rubric": {e: float(np.mean([c["rubric"][e] for c in cases.values()])) for e in CRITERIA}
+        if all("rubric" in c for c in cases.values()) else None,
+        "max_overshoot_deg": _peak(cases, "e5_max_overshoot_deg"),
+        "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
+        "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
+        "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
+        "wall_clock_min": None,
+    }
+    train = r.get("train") or {}
+    if train:
+        card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
+    curve_path = folder / "curve.json"
+    if curve_path.is_file():
+        curve = json.loads(curve_path.read_text())
+        points = curve.get("curve") or []
+        if points:
+            card["validation_last"] = points[-1]["validation_head_hit_rate"]
+        sel = curve.get("selected") or train.get("selected") or {}
+        card["validation_selected"], card["selected_steps"] = sel.get("validation_head_hit_rate"), sel.get("env_steps")
+    card["misses"] = misses(card)
+    return card
+
+
+def misses(card: dict[str, Any]) -> list[str]:
+    """The bar's criteria a scorecard fails (empty where its direction has no bar, or all hold)."""
+    bar = BARS.get(card["direction"])
+    if bar is None:
+        return []
+    out = []
+    if card["head_hits"] > bar["head_hits"]:
+        out.append("head_hits")
+    v = card["max_head_impact_velocity_mps"]
+    if v is not None and v >= HEAD_VELOCITY_BAR_MPS:
+        out.append("max_head_impact_velocity_mps")
+    if card["torso_waist_above_baseline"]:
+        out.append("torso_waist_above_baseline")
+    if card["validation_selected"] is not None and card["validation_selected"] > bar["validation"]:
+        out.append("validation_selected")
+    if card["validation_last"] is not None and card["validation_selected"] is not None \
+            and card["validation_last"] > card["validation_selected"] + HOLD_BAR:
+        out.append("validation_last")
+    for e in ("E2", "E4", "E5"):
+        if card["rubric"] is not None and card["rubric"][e] < bar[e] - 1e-9:
+            out.append(e)
+    if card["max_overshoot_deg"] is not None and card["max_overshoot_deg"] > OVERSHOOT_BAR_DEG:
+        out.append("max_overshoot_deg")
+    return out
+
+
+def _name(path: Path) -> str:
+    """A run's folder name, or its parent's where the folder is a Hydra timestamp (``2026-12-16_18-56-25``)."""
+    return f"{path.parent.name}/{path.name[:10]}" if path.name[:1].isdigit() else path.name
+
+
+def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> str:
+    """One row per run; ``*`` after a value that misses the bar."""
+    f = lambda x, fmt: "-" if x is None else fmt.format(x)  # noqa: E731
+    header = ["run", "dir", "head hits", "max head v", "torso/waist > base", "val. selected (steps)", "val. last",
+              *CRITERIA, "overshoot deg", "peak speed (base) rad/s", "steps", "min"]
+    rows = []
+    for c in cards:
+        m = set(c["misses"])
+        star = lambda key: "*" if key in m else ""  # noqa: E731
+        rub = c["rubric"] or {}
+        rows.append([
+            _name(Path(c["run"])), c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
+            f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
+            f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
+            f(c["validation_selected"], "{:.3f}") + star("validation_selected") + f" ({f(c['selected_steps'], '{:,}')})",
+            f(c["validation_last"], "{:.3f}") + star("validation_last"),
+            *[f(rub.get(e), "{:.2f}") + star(e) for e in CRITERIA],
+            f(c["max_overshoot_deg"], "{:.1f}") + star("max_overshoot_deg"),
+            f"{f(c['peak_joint_speed_radps'], '{:.1f}')} ({f(c['baseline_peak_joint_speed_radps'], '{:.1f}')})",
+            f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}"),
+        ])
+    foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS); validation rates are on each run's "
+            "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines + ["", foot])
+    widths = [max(len(x) for x in col) for col in zip(header, *rows)]
+    fmt = lambda row: "  ".join(x.rjust(w) for x, w in zip(row, widths))  # noqa: E731
+    return "\n".join([fmt(header), *map(fmt, rows), foot])
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m safefall.reporting.scorecard", description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", type=Path, nargs="+", help="training run directories or controller folders")
+    parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--json", type=Path, default=None, help="also write the scorecards here")
+    args = parser.parse_args(argv)
+    try:
+        cards = [scorecard(p) for p in args.runs]
+    except FileNotFoundError as err:
+        parser.error(str(err))
+    print(format_scorecards(cards, markdown=args.markdown))
+    if args.json:
+        from safefall.checkpoint import write_json_atomic
+
+        write_json_atomic(args.json, cards)
+
+
+if __name__ == "__main__":
+    main()
