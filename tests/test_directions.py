@@ -52,6 +52,14 @@ def test_worse_marks_only_the_cells_where_the_controller_hits_more_than_locked()
     assert format_report(report, markdown=True).startswith("| dir |")
 
 
+def test_sector_rates_count_the_falls_within_45_deg_of_each_axis():
+    from safefall.reporting.directions import sector_rates
+
+    rates = sector_rates(_sweep("c", lambda p, d, s: 135 <= d <= 225))  # every fall near backward hits
+    assert rates["backward"] == 1.0 and rates["forward"] == 0.0
+    assert rates["left"] == pytest.approx(1 / 19) and rates["right"] == pytest.approx(1 / 19)  # 135 / 225 on the edges
+
+
 def test_sweeps_of_different_falls_are_refused():
     with pytest.raises(ValueError, match="different falls"):
         compare(_sweep("c", lambda *a: False), _sweep("locked", lambda *a: False, strengths=3))

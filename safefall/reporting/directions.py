@@ -57,6 +57,20 @@ def direction_table(sweep: dict[str, Any], bin_deg: float = 15.0) -> dict[str, d
     return {p: {b: _cell(groups[p][b]) for b in sorted(groups[p])} for p in poses}
 
 
+def sector_rates(sweep: dict[str, Any], half_width_deg: float = 45.0) -> dict[str, float]:
+    """Head-hit rate within ``half_width_deg`` of each direction's axis (forward, left, backward,
+    right; a fall on a sector's edge counts in both): what issue 18 compares an ``any`` controller
+    with the directional ones on (within +-45 deg of forward and of backward)."""
+    from safefall.simulation.falls import DIRECTIONS
+
+    out = {}
+    for name, axis in DIRECTIONS.items():
+        inside = [f["head_hit"] for f in sweep["falls"]
+                  if abs((f["direction_deg"] - axis + 180.0) % 360.0 - 180.0) <= half_width_deg + 1e-9]
+        out[name] = sum(inside) / len(inside) if inside else float("nan")
+    return out
+
+
 def compare(sweep: dict[str, Any], baseline: dict[str, Any], bin_deg: float = 15.0) -> dict[str, Any]:
     """The report of one controller against a baseline (locked) over the same sweep grid.
 
@@ -79,6 +93,7 @@ def compare(sweep: dict[str, Any], baseline: dict[str, Any], bin_deg: float = 15
     worse = [r for r in rows if r["worse"] and r["arms"] != ALL_POSES]
     return {"controller": sweep["controller"], "baseline": baseline["controller"], "bin_deg": bin_deg,
             "control_hz": sweep.get("control_hz"), "rows": rows,
+            "sectors": {"controller": sector_rates(sweep), "baseline": sector_rates(baseline)},
             "summary": {"falls": len(sweep["falls"]), "head_hit_rate": overall, "baseline_head_hit_rate": base_overall,
                         "ratio_to_baseline": overall / base_overall if base_overall else None,
                         "cells": sum(r["arms"] != ALL_POSES for r in rows), "cells_worse": len(worse),
@@ -193,6 +208,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ValueError as err:
         parser.error(str(err))
     print(format_report(report, markdown=args.markdown))
+    print("head-hit rate within 45 deg of each axis:")
+    for rep, key in [(report, "controller"), (report, "baseline")] + [(o, "controller") for o in others]:
+        name = rep["controller"] if key == "controller" else rep["baseline"]
+        print(f"  {name:>12s}  " + "  ".join(f"{d} {v:.2f}" for d, v in rep["sectors"][key].items()))
     if args.json:
         from safefall.checkpoint import write_json_atomic
 
