@@ -11,13 +11,22 @@ from conftest import ROOT
 
 
 def test_the_shipped_backward_controller_scores_as_its_files_say():
-    """Known answer: 0 of 9 head hits and no torso/waist contact, but a collapse after selection
-    (validation 0.125 selected, 0.71 last) and E4 below the thesis's 3.0."""
+    """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
+    torso/waist contact, validation 0.133 at its last checkpoint, E4 1.8 below the thesis's 3.0."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
-    assert card["validation_selected"] == pytest.approx(0.125) and card["validation_last"] > 0.7
-    assert card["misses"] == ["validation_selected", "validation_last", "E4"]
-    assert "0.125* (80,000)" in format_scorecards([card])
+    assert card["validation_selected"] == pytest.approx(0.1328125) == card["validation_last"]
+    assert card["misses"] == ["validation_selected", "E4"]
+    assert "0.133* (226,400)" in format_scorecards([card])
+
+
+def test_a_collapse_after_selection_is_a_miss(tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
+    curve = json.loads((run / "curve.json").read_text())
+    curve["curve"].append({**curve["curve"][-1], "validation_head_hit_rate": 0.7})
+    (run / "curve.json").write_text(json.dumps(curve))
+    assert "validation_last" in scorecard(run)["misses"]
 
 
 def test_a_fix_on_the_files_clears_the_miss(tmp_path):
@@ -28,7 +37,7 @@ def test_a_fix_on_the_files_clears_the_miss(tmp_path):
         point["validation_head_hit_rate"] = 0.04
     curve["selected"]["validation_head_hit_rate"] = 0.04
     (run / "curve.json").write_text(json.dumps(curve))
-    assert scorecard(run)["misses"] == ["E4"]
+    assert scorecard(run)["misses"] == ["E4"]  # 0.04 is within the backward bar (0.05)
 
 
 def test_a_folder_without_results_is_refused_naming_what_writes_them(tmp_path, capsys):
