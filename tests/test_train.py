@@ -228,10 +228,14 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
-def test_fast_preset_changes_only_throughput_levers_for_backward_falls(make_cfg):
+def test_fast_backward_preset_is_the_textbook_learner_on_the_thesis_task(make_cfg):
+    """preset=fast direction=backward (controllers/backward): the throughput levers and the textbook
+    SAC v2 learner of issue 16; the reward, the falls and the rewriting stay the thesis's."""
     fast, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("direction=backward")
-    assert fast.train.time_limit_min == 50 and fast.env.num_envs * fast.train.updates_per_step == 1
-    for key in ("lr", "alpha_lr", "gamma", "tau", "buffer_size", "rewrite_lambda", "rewrite_horizon"):
+    assert fast.train.time_limit_min == 55 and fast.env.num_envs * fast.train.updates_per_step == 1
+    assert (fast.agent.version, fast.agent.lr, fast.agent.critic_lr, fast.agent.buffer_size) == ("v2", 3e-4, 1e-3, 1_000_000)
+    assert thesis.agent.version == "v1" and thesis.agent.buffer_size == 20000
+    for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
         assert fast.agent[key] == thesis.agent[key], key
     assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
 
