@@ -123,13 +123,9 @@ def format_report(report: dict[str, Any], markdown: bool = False) -> str:
             f"{s['baseline_head_hit_rate']:.2f} (ratio {ratio}); "
             f"worse than {report['baseline']} (*) in {s['cells_worse']} of {s['cells']} (bin, arm pose) cells; "
             "velocities are medians over the falls whose head hits (m/s)")
-    if markdown:
-        out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        out += ["| " + " | ".join(row) + " |" for row in lines]
-        return "\n".join(out + ["", foot])
-    widths = [max(len(x) for x in col) for col in zip(header, *lines)]
-    fmt = lambda row: "  ".join(x.rjust(w) for x, w in zip(row, widths))  # noqa: E731
-    return "\n".join([fmt(header), *map(fmt, lines), foot])
+    from safefall.reporting.tables import format_rows
+
+    return format_rows(header, lines, foot, markdown)
 
 
 def polar_figure(report: dict[str, Any], others: Sequence[dict[str, Any]] = ()):

@@ -57,9 +57,11 @@ def rollout_costs(env, commands: np.ndarray, c_h: float = 0.3) -> tuple[np.ndarr
     for t in range(commands.shape[1]):
         td["action"] = torch.as_tensor(commands[:, t], dtype=torch.float32)
         td = env.step(td)
-        sink += np.maximum(0.0, c_h - base.snapshot()["part_heights"][:, HEAD]) * dt
-        hit = td["next", "impacts", "hit"][:, HEAD].cpu().numpy().astype(bool)
-        td = step_mdp(td)
+        head = np.array([base.humanoid.part_heights(d)[HEAD] for d in base.datas])
+        sink += np.maximum(0.0, c_h - head) * dt
+        if t < commands.shape[1] - 1:
+            td = step_mdp(td)
+    hit = td["next", "impacts", "hit"][:, HEAD].cpu().numpy().astype(bool)  # the episode's running record
     return HEAD_HIT_COST * hit + sink, hit
 
 
@@ -75,7 +77,7 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     m = len(ACTUATED_JOINTS)
     mean, std = np.zeros((knots, m)), np.full((knots, m), init_std)
     best = {"cost": np.inf, "head_hit": True, "iteration": None}
-    ran = 0
+    freed_cost, ran = None, 0
     try:
         for it in range(iterations):
             ran = it + 1
@@ -83,12 +85,11 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
             if it == 0:
                 samples[0] = 0.0  # the freed fall is always a candidate
             costs, hits = rollout_costs(env, knot_commands(samples, steps))
+            if it == 0:
+                freed_cost = float(costs[0])
             k = int(np.argmin(costs))
             if costs[k] < best["cost"]:
-                best = {"cost": float(costs[k]), "head_hit": bool(hits[k]), "iteration": it,
-                        "freed_cost": best.get("freed_cost")}
-            if it == 0:
-                best["freed_cost"] = float(costs[0])
+                best = {"cost": float(costs[k]), "head_hit": bool(hits[k]), "iteration": it}
             if not best["head_hit"]:
                 break
             elite = samples[np.argsort(costs)[:elites]]
@@ -97,7 +98,7 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     finally:
         env.close()
     return {"fall": fall.to_dict(), "saved": not best["head_hit"], "cost": best["cost"],
-            "freed_cost": best["freed_cost"], "iterations": ran, "best_iteration": best["iteration"]}
+            "freed_cost": freed_cost, "iterations": ran, "best_iteration": best["iteration"]}
 
 
 def main(argv: Sequence[str] | None = None) -> None:

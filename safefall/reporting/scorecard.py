@@ -22,6 +22,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from safefall.reporting.tables import format_rows
+
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 
 #: Issue "Controllers v2"'s bar per direction: at most this many of the nine cases with a head hit,
@@ -133,13 +135,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS); validation rates are on each run's "
             "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
-    if markdown:
-        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(lines + ["", foot])
-    widths = [max(len(x) for x in col) for col in zip(header, *rows)]
-    fmt = lambda row: "  ".join(x.rjust(w) for x, w in zip(row, widths))  # noqa: E731
-    return "\n".join([fmt(header), *map(fmt, rows), foot])
+    return format_rows(header, rows, foot, markdown)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

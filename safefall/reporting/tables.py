@@ -1,0 +1,16 @@
+"""Plain-text and Markdown tables for the report CLIs (scorecard, fall-direction report)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+
+def format_rows(header: Sequence[str], rows: Sequence[Sequence[str]], foot: str = "", markdown: bool = False) -> str:
+    """``rows`` of strings under ``header``, right-aligned in columns (or as a Markdown table), then ``foot``."""
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(row) + " |" for row in rows]
+        return "\n".join(lines + (["", foot] if foot else []))
+    widths = [max(len(x) for x in col) for col in zip(header, *rows)]
+    fmt = lambda row: "  ".join(x.rjust(w) for x, w in zip(row, widths))  # noqa: E731
+    return "\n".join([fmt(header), *map(fmt, rows)] + ([foot] if foot else []))
