@@ -3,9 +3,9 @@
 defaults:
   - base_config
   - env: fall               # fall | gym
-  - direction: forward      # forward | backward
+  - direction: forward      # forward | backward | left | right | any
   - controller: locked      # locked | freed | policy (evaluation)
-  - task: train             # train | evaluate
+  - task: train             # train | evaluate | generalise | noise | summarise | render
   - optional preset: null   # thesis | fast
   - optional preset_direction: ${preset}_${direction}  # e.g. fast_forward: a preset's per-direction part
   - optional env_agent: ${env}  # e.g. gym: the agent an environment kind trains best with

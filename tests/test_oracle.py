@@ -37,3 +37,24 @@ def test_cli_refuses_an_empty_search(capsys):
     with pytest.raises(SystemExit):
         main(["forward", "--falls", "0"])
     assert "--falls must be at least 1" in capsys.readouterr().err
+
+
+def test_the_reward_objective_never_returns_less_than_the_freed_command_and_runs_every_iteration():
+    """--objective reward: CEM maximises the episode return, so its best is at least the freed
+    (zero) command's, which is always a candidate; the search does not stop at a head-safe rollout."""
+    cfg = env_config(episode_s=0.3)
+    r = save_fall(cfg, test_cases("forward")[0], population=4, elites=2, iterations=2, objective="reward")
+    assert r["iterations"] == 2 and r["return"] >= r["freed_return"]
+    assert r["best_safe_return"] is not None and r["best_safe_return"] >= r["return"]  # too short to land: all safe
+
+
+def test_an_unknown_objective_names_the_choices():
+    with pytest.raises(ValueError, match="head, reward"):
+        save_fall(env_config(episode_s=0.1), test_cases("forward")[0], population=2, elites=1, iterations=1,
+                  objective="speed")
+
+
+def test_cli_refuses_an_unknown_env_key(capsys):
+    with pytest.raises(SystemExit):
+        main(["forward", "--falls", "1", "--env", "reward.head_contakt=2"])
+    assert "head_contakt" in capsys.readouterr().err

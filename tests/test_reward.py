@@ -37,7 +37,8 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 
 def test_terms_split_into_future_and_immediate_parts():
-    assert R.FUTURE_TERMS == ("impact", "energy", "head") and R.IMMEDIATE_TERMS == ("actuation", "upright")
+    assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
+    assert R.IMMEDIATE_TERMS == ("actuation", "upright")
 
 
 def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
@@ -83,3 +84,32 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert (terms["upright"] == 0).all()  # off by default
     torch.testing.assert_close(r["reward_immediate"], terms["actuation"] + terms["upright"])
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
+
+
+def test_head_contact_costs_c_hc_once_on_the_step_the_head_first_touches_the_floor():
+    """Freed forward T0 hits the head (section 5.1's freed baseline): with the term on, exactly one
+    step carries -c_hc, the one whose running record first shows the head hit, and it is part of
+    the future (rewritten) reward. Off by default (not in the thesis)."""
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, reward_weights=R.RewardWeights(head_contact=2.0))
+    td = env.reset()
+    costs, future_minus_rest, hits = [], [], []
+    for _ in range(env.max_steps):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        nxt = td["next"]
+        costs.append(nxt["reward_terms", "head_contact"].item())
+        future_minus_rest.append(nxt["reward_future"].item() - sum(nxt["reward_terms", t].item() for t in ("impact", "energy", "head")))
+        hits.append(bool(nxt["impacts", "hit"][0, 0]))
+        td = td["next"]
+    first = hits.index(True)
+    assert costs[first] == -2.0 and sum(costs) == -2.0
+    np.testing.assert_allclose(future_minus_rest, costs, atol=1e-5)
+    assert R.head_contact_cost(np.array([True]), W)[0] == 0.0
+
+
+def test_head_contact_costs_nothing_in_a_fall_that_keeps_the_head_off_the_floor():
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, episode_s=0.2, reward_weights=R.RewardWeights(head_contact=2.0))
+    td = env.reset()
+    for _ in range(env.max_steps):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        assert td["next", "reward_terms", "head_contact"].item() == 0.0
+        td = td["next"]

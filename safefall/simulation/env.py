@@ -46,7 +46,7 @@ from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
 from safefall.simulation.falls import FallSource, FallSpec
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
-                            Humanoid, PhysicsConfig, load_model)
+                            PART_NAMES, Humanoid, PhysicsConfig, load_model)
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -70,6 +70,7 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
                         mujoco.mjtWarning.mjWARN_BADQACC)
 
 _A, _P, _I3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
+_HEAD = PART_NAMES.index("head")
 #: Every float output of a step, declared once: key (nested as a tuple) -> width. Three groups:
 #: what the sensors and the task read of the physics, the reward, and the impacts.
 OUTPUTS: dict[str | tuple[str, str], int] = {
@@ -175,6 +176,7 @@ class FallEnv(EnvBase):
         self._step_count = np.zeros(n, dtype=np.int64)
         self._p_prev = np.zeros(n)
         self._head_prev = np.zeros(n)
+        self._head_hit_prev = np.zeros(n, dtype=bool)
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
@@ -387,6 +389,7 @@ class FallEnv(EnvBase):
         """The reward terms of section 4.1.3 (Eq. 4.4-4.7) and their Eq. 4.1 halves."""
         lay = self._layout
         head = buf[:, lay["head_height"].start].copy()
+        head_hit = self.impacts.hit[:, _HEAD].copy()  # the running record: False again after a reset
         w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
         terms = {
             "impact": R.body_impact(weighted_force, w),
@@ -394,8 +397,9 @@ class FallEnv(EnvBase):
             "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
             "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else zero,
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
+            "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
         }
-        self._p_prev, self._head_prev = p, head
+        self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():
             buf[:, lay["reward_terms", k].start] = v
         future = sum(terms[t] for t in R.FUTURE_TERMS)

@@ -5,7 +5,13 @@ energy (Eq. 4.5) and head risk (Eq. 4.6) are the *future* part, which the reward
 spreads back over earlier steps; actuation cost (Eq. 4.7) is the *immediate* part. A fifth term,
 torso tilt (``upright``), is not in the thesis and is off by default (weight 0): a dense, immediate
 cost on how far the torso leans from vertical, to test whether a forward fall that ends kneeling
-upright instead of prone over the knees (the thesis's own T_AS failure, 5.1) is learnable.
+upright instead of prone over the knees (the thesis's own T_AS failure, 5.1) is learnable. A
+sixth, head contact (``head_contact``), is not in the thesis either and is off by default: a
+one-off cost at the head's first floor contact, the event the bar counts. Eq. 4.4 charges a head
+contact by its force, so a light touch costs little; a per-fall open-loop search with the
+thesis's reward as its objective (``python -m safefall.reporting.oracle --objective reward``)
+found its best rollout touching the head in falls where a head-safe one scored less. It is a
+future term, so Eq. 4.1 spreads it over the steps that led to it.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -15,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head")
+FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
 IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
@@ -31,6 +37,7 @@ class RewardWeights:
     actuation: float = 5e-3  # c4, quadratic actuation cost (Eq. 4.7)
     head_height_m: float = 0.3  # c_h, height of the head's centre below which risk counts
     upright: float = 0.0  # c_u, torso-tilt cost per step (not in the thesis; 0 = off)
+    head_contact: float = 0.0  # c_hc, cost once per fall at the head's first floor contact (not in the thesis; 0 = off)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -47,6 +54,12 @@ def vertical_energy(p: np.ndarray, p_prev: np.ndarray, dt: float, w: RewardWeigh
 def head_risk(h: np.ndarray, h_prev: np.ndarray, dt: float, w: RewardWeights) -> np.ndarray:
     """Eq. 4.6: R = -c3 max(min(h - c_h, 0) * dh/dt, 0): only below c_h and only moving down."""
     return -w.head * np.maximum(np.minimum(h - w.head_height_m, 0.0) * (h - h_prev) / dt, 0.0)
+
+
+def head_contact_cost(first_contact: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_hc on the step the head first touches the floor (``first_contact``
+    a boolean per fall), 0 on every other step: a head touch costs c_hc whatever its force."""
+    return -w.head_contact * first_contact.astype(np.float64)
 
 
 def actuation_cost(action: np.ndarray, w: RewardWeights) -> np.ndarray:
