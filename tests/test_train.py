@@ -247,15 +247,14 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
     assert fast.env.reward == thesis.env.reward
 
 
-def test_fast_preset_changes_the_forward_falls_only_by_their_mixes(make_cfg):
-    """4.1.2's ranges stay; a share of the falls is drawn on the strength diagonal and near the
-    test cases' arm poses (not in the thesis)."""
-    from safefall.simulation.falls import MIX_FRACTIONS
+def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learner(make_cfg):
+    """preset=fast direction=forward (controllers/forward, corrected simulation): 4.1.2's uniform
+    falls, no mixes; the textbook SAC v2 learner of issue 16; the rewriting stays the thesis's."""
     fast, thesis = make_cfg("preset=fast"), make_cfg()
-    assert fast.env.falls.strength_diagonal_fraction > 0 and fast.env.falls.named_arms_fraction > 0
-    for key in MIX_FRACTIONS:
-        fast.env.falls[key] = thesis.env.falls[key]
     assert fast.env.falls == thesis.env.falls
+    assert (fast.agent.version, fast.agent.lr, fast.agent.critic_lr, fast.agent.buffer_size) == ("v2", 3e-4, 1e-3, 1_000_000)
+    for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
+        assert fast.agent[key] == thesis.agent[key], key
 
 
 def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):

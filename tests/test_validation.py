@@ -134,3 +134,19 @@ def test_the_validation_report_can_score_a_mixed_run_on_the_uniform_falls(capsys
         reports[name] = json.loads((tmp_path / f"{name}.json").read_text())
     assert reports["mixed"] == reports["uniform"]
     assert "validation falls" in capsys.readouterr().out
+
+
+def test_the_validation_report_draws_unseen_falls_from_another_seed(capsys, tmp_path):
+    """`--seed S`: falls that selected no checkpoint (no selection bias); the run's own seed gives
+    the run's validation falls back."""
+    import json
+    from conftest import ROOT
+    from safefall.reporting.validation import main
+    folder = str(ROOT / "controllers" / "forward")
+    tables = {}
+    for seed in ("20240", "777"):
+        main([folder, "--falls", "3", "--seed", seed, "--json", str(tmp_path / f"{seed}.json")])
+        tables[seed] = json.loads((tmp_path / f"{seed}.json").read_text())
+    main([folder, "--falls", "3", "--json", str(tmp_path / "own.json")])
+    assert json.loads((tmp_path / "own.json").read_text()) == tables["20240"]
+    assert (tables["20240"]["seed"], tables["777"]["seed"]) == (20240, 777)

@@ -11,6 +11,11 @@ env:
   probe_envs: 64
   contact_force_threshold_n: 1.0
   observe_arms: false
+  actuation_delay_ms: 0.0
+  output_noise: 0.0
+  motor:
+    envelope: true
+    no_load_speed_radps: 10.0
   physics:
     solver_iterations: 50
     contact_solref:
@@ -20,6 +25,15 @@ env:
     - 0.9
     - 0.99
     - 0.003
+    - 0.5
+    - 2.0
+    limit_solref:
+    - 0.005
+    - 1.0
+    limit_solimp:
+    - 0.95
+    - 0.99
+    - 0.001
     - 0.5
     - 2.0
     cocontraction_stiffness: 75.0
@@ -41,8 +55,8 @@ env:
     jitter: 0.01
     pelvis_height_m: 0.87
     arms_back_fraction: 0.0
-    strength_diagonal_fraction: 0.5
-    named_arms_fraction: 0.5
+    strength_diagonal_fraction: 0.0
+    named_arms_fraction: 0.0
     named_arms_jitter_deg: 10.0
   reward:
     impact: 3.0e-06
@@ -51,6 +65,7 @@ env:
     actuation: 0.005
     head_height_m: 0.3
     upright: 0.1
+    head_contact: 0.0
 direction:
   name: forward
   min_entropy: 0.0
@@ -67,12 +82,14 @@ task:
 agent:
   hidden_layers: 2
   hidden_units: 128
-  lr: 0.0001
+  version: v2
+  lr: 0.0003
+  critic_lr: 0.001
   alpha_lr: 0.0003
   alpha_init: 1.0
   gamma: 0.99
   tau: 0.01
-  buffer_size: 20000
+  buffer_size: 1000000
   batch_size: 256
   rewrite: true
   rewrite_lambda: 0.98
@@ -81,9 +98,13 @@ agent:
   loss: fused
   compile: false
   policy_average_tau: 5.0e-05
+  critic_layer_norm: false
+  caps_temporal: 0.0
+  caps_spatial: 0.0
+  caps_sigma: 0.02
 train:
   steps: 3000000
-  time_limit_min: 60.0
+  time_limit_min: 55.0
   init_random_steps: 1000
   steps_per_batch: 10
   updates_per_step: 0.5
@@ -99,7 +120,7 @@ train:
   probe_cache_dir: null
   progress: false
 wandb:
-  mode: offline
+  mode: disabled
   project: safefall
   entity: null
   group: null
@@ -115,14 +136,17 @@ rubric:
   e1_slowed: 1.0
   e1_slightly: 1.5
   e3_margin_m: 0.3
-  e4_cutoff_hz: 15.0
-  e4_jitter: 0.02
+  e4_cutoff_hz: 10.0
+  e4_amplitude_deg: 0.5
+  e4_share: 0.25
+  e4_ring_s: 0.3
+  e4_end_stop_deg: 1.0
   rest_speed_mps: 0.1
   e5_near_limit_deg: 5.0
   e5_beyond_deg: 2.0
   e5_near_share: 0.05
-  e5_gradual_radps: 8.0
-  e5_fast_radps: 15.0
+  e5_gradual_radps: 7.0
+  e5_fast_radps: 17.5
 generalise:
   step_deg: 5.0
   strengths: 8

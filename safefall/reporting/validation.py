@@ -180,6 +180,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--uniform", action="store_true",
                         help="draw the validation falls from 4.1.2's uniform ranges, the run's fall mixes "
                              "(env.falls.*_fraction) off: rates comparable across runs trained on other mixes")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="draw the falls from this seed instead of the run's train.validation_seed: falls "
+                             "that selected no checkpoint, so the rate carries no selection bias")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -189,8 +192,8 @@ def main(argv: list[str] | None = None) -> None:
     if not (folder / "config.yaml").is_file():
         raise SystemExit(f"{folder}: no config.yaml; give a run directory or a shipped controller folder")
     cfg = load_run_config(folder / "config.yaml")
-    overrides = {"validation_falls": args.falls, "validation_hz": args.hz}
-    cfg = OmegaConf.merge(cfg, {"train": {k: v for k, v in overrides.items() if v}})
+    overrides = {"validation_falls": args.falls, "validation_hz": args.hz, "validation_seed": args.seed}
+    cfg = OmegaConf.merge(cfg, {"train": {k: v for k, v in overrides.items() if v is not None}})
     if args.uniform:
         cfg = OmegaConf.merge(cfg, {"env": {"falls": {k: 0.0 for k in MIX_FRACTIONS}}})
     validator = Validator(cfg)  # the run's own validation falls, rate and seed
@@ -216,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"  {k:11s} {cell(v['head_hit'])} / {cell(v['no_head_hit'])}")
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
-                                               "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
+                                               "seed": validator.seed, "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
 
 
 def _policy_and_locked(cfg: Any, folder: Any) -> list[tuple[str, Controller]]:
