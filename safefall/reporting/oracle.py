@@ -61,17 +61,16 @@ def rollout_costs(env, commands: np.ndarray, c_h: float = 0.3) -> tuple[np.ndarr
     reward summed over the steps)."""
     from torchrl.envs.utils import step_mdp
 
-    base = env.base_env
-    dt = 1.0 / base.control_hz
+    dt = 1.0 / env.base_env.control_hz
     td = env.reset()
     sink = np.zeros(commands.shape[0])
     ret = np.zeros(commands.shape[0])
     for t in range(commands.shape[1]):
         td["action"] = torch.as_tensor(commands[:, t], dtype=torch.float32)
         td = env.step(td)
-        head = np.array([base.humanoid.part_heights(d)[HEAD] for d in base.datas])
-        sink += np.maximum(0.0, c_h - head) * dt
-        ret += td["next", "reward"].reshape(-1).cpu().numpy()
+        nxt = td["next"]  # the env's own outputs: the head's centre height (Eq. 4.6's h) and the reward
+        sink += np.maximum(0.0, c_h - nxt["head_height"].reshape(-1).cpu().numpy()) * dt
+        ret += nxt["reward"].reshape(-1).cpu().numpy()
         if t < commands.shape[1] - 1:
             td = step_mdp(td)
     hit = td["next", "impacts", "hit"][:, HEAD].cpu().numpy().astype(bool)  # the episode's running record

@@ -219,7 +219,8 @@ def main(argv: list[str] | None = None) -> None:
             print(f"  {k:11s} {cell(v['head_hit'])} / {cell(v['no_head_hit'])}")
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
-                                               "seed": validator.seed, "control_hz": hz, "rows": rows, "episode_sums": terms}, indent=1))
+                                               "seed": validator.seed, "control_hz": hz, "rows": rows,
+                                               "episode_sums": terms}, indent=1))
 
 
 def _policy_and_locked(cfg: Any, folder: Any) -> list[tuple[str, Controller]]:
