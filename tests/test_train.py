@@ -257,6 +257,16 @@ def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learne
         assert fast.agent[key] == thesis.agent[key], key
 
 
+def test_fast_any_preset_is_the_forward_configuration_for_longer(make_cfg):
+    """preset=fast direction=any (controllers/any, issue 18) trains forward's learner and reward
+    over the full circle, for up to issue 18's 120 minutes instead of 55."""
+    whole, forward = make_cfg("preset=fast", "direction=any"), make_cfg("preset=fast")
+    assert whole.agent == forward.agent and whole.env == forward.env
+    assert 55 < whole.train.time_limit_min <= 120
+    whole.train.time_limit_min = forward.train.time_limit_min
+    assert whole.train == forward.train
+
+
 def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):
     assert make_cfg("preset=fast", "env.reward.upright=0").env.reward.upright == 0
 
