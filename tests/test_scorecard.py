@@ -44,3 +44,25 @@ def test_a_folder_without_results_is_refused_naming_what_writes_them(tmp_path, c
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
     assert "no results.json" in capsys.readouterr().err
+
+
+def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_path):
+    """Known answer: an `any` results.json made of the shipped forward and backward controllers'
+    cases scores, per direction, exactly as those controllers do on their own."""
+    run = tmp_path / "any"
+    run.mkdir()
+    merged: dict = {"direction": "any", "controller": "policy", "cases": {}, "baseline": {"cases": {}}}
+    for d in ("forward", "backward"):
+        r = json.loads((ROOT / "controllers" / d / "results.json").read_text())
+        merged["cases"] |= {f"{d}_{n}": c for n, c in r["cases"].items()}
+        merged["baseline"]["cases"] |= {f"{d}_{n}": c for n, c in r["baseline"]["cases"].items()}
+    (run / "results.json").write_text(json.dumps(merged))
+    card = scorecard(run)
+    assert (card["head_hits"], card["cases"], card["misses"]) == (5, 18, [])  # `any` has no bar of its own
+    for d in ("forward", "backward"):
+        own, sub = scorecard(ROOT / "controllers" / d), card["by_direction"][d]
+        for key in ("head_hits", "cases", "max_head_impact_velocity_mps", "torso_waist_above_baseline", "rubric"):
+            assert sub[key] == own[key], (d, key)
+    assert card["by_direction"]["forward"]["misses"] == ["head_hits", "max_head_impact_velocity_mps",
+                                                         "torso_waist_above_baseline", "E2", "E4", "E5"]
+    assert "any [forward]" in format_scorecards([card])

@@ -22,7 +22,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from safefall.reporting.evaluate import summary
 from safefall.reporting.tables import format_rows
+from safefall.simulation.falls import DIRECTIONS
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 
@@ -44,25 +46,37 @@ def _peak(cases: dict[str, Any], metric: str) -> float | None:
     return float(max(values)) if values else None
 
 
+def _case_fields(cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    """What the test cases say (head hits, head speed, torso/waist against the baseline, rubric, realism)."""
+    force = lambda c: c["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
+    counts = summary(cases)
+    return {
+        "head_hits": counts["head_hits"], "cases": counts["cases"],
+        "max_head_impact_velocity_mps": counts["max_head_impact_velocity_mps"],
+        "torso_waist_above_baseline": sum(force(c) > force(base[n]) for n, c in cases.items() if n in base) if base else None,
+        "rubric": {e: float(np.mean([c["rubric"][e] for c in cases.values()])) for e in CRITERIA}
+        if cases and all("rubric" in c for c in cases.values()) else None,
+        "max_overshoot_deg": _peak(cases, "e5_max_overshoot_deg"),
+        "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
+        "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
+    }
+
+
 def scorecard(folder: str | Path) -> dict[str, Any]:
-    """Every criterion of one run (or controller folder), with ``misses``: the bar's criteria it fails."""
+    """Every criterion of one run (or controller folder), with ``misses``: the bar's criteria it fails.
+
+    A ``direction=any`` run (36 cases, ``forward_T0`` ... ``right_T_AB``) also gets ``by_direction``:
+    one card per direction from that direction's nine cases, held to that direction's bar (issue
+    18: "the same rubric and realism limits" as the directional controllers')."""
     folder = Path(folder)
     results_path = folder / "results.json"
     if not results_path.is_file():
         raise FileNotFoundError(f"{folder}: no results.json (a training run or task=evaluate writes one)")
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
-    force = lambda c: c["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
     card: dict[str, Any] = {
         "run": str(folder), "direction": r["direction"], "controller": r["controller"],
-        "head_hits": r["summary"]["head_hits"], "cases": r["summary"]["cases"],
-        "max_head_impact_velocity_mps": r["summary"]["max_head_impact_velocity_mps"],
-        "torso_waist_above_baseline": sum(force(c) > force(base[n]) for n, c in cases.items() if n in base) if base else None,
-        "rubric": {e: float(np.mean([c["rubric"][e] for c in cases.values()])) for e in CRITERIA}
-        if all("rubric" in c for c in cases.values()) else None,
-        "max_overshoot_deg": _peak(cases, "e5_max_overshoot_deg"),
-        "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
-        "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
+        **_case_fields(cases, base),
         "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
         "wall_clock_min": None,
     }
@@ -78,6 +92,17 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         sel = curve.get("selected") or train.get("selected") or {}
         card["validation_selected"], card["selected_steps"] = sel.get("validation_head_hit_rate"), sel.get("env_steps")
     card["misses"] = misses(card)
+    if r["direction"] == "any":
+        card["by_direction"] = {}
+        for d in DIRECTIONS:
+            own = {n: c for n, c in cases.items() if n.startswith(f"{d}_")}
+            if own:
+                sub = {"run": f"{folder} [{d}]", "direction": d, "controller": r["controller"],
+                       **_case_fields(own, {n: c for n, c in base.items() if n in own}),
+                       "validation_selected": None, "validation_last": None, "selected_steps": None,
+                       "steps": None, "wall_clock_min": None}
+                sub["misses"] = misses(sub)
+                card["by_direction"][d] = sub
     return card
 
 
@@ -118,12 +143,13 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
     header = ["run", "dir", "head hits", "max head v", "torso/waist > base", "val. selected (steps)", "val. last",
               *CRITERIA, "overshoot deg", "peak speed (base) rad/s", "steps", "min"]
     rows = []
-    for c in cards:
+    for c in [row for card in cards for row in (card, *card.get("by_direction", {}).values())]:
         m = set(c["misses"])
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            _name(Path(c["run"])), c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
+            _name(Path(c["run"].split(" [")[0])) + ("" if " [" not in c["run"] else " [" + c["run"].split(" [")[1]),
+            c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
             f(c["validation_selected"], "{:.3f}") + star("validation_selected") + f" ({f(c['selected_steps'], '{:,}')})",
@@ -133,7 +159,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
             f"{f(c['peak_joint_speed_radps'], '{:.1f}')} ({f(c['baseline_peak_joint_speed_radps'], '{:.1f}')})",
             f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}"),
         ])
-    foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS); validation rates are on each run's "
+    foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
             "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
     return format_rows(header, rows, foot, markdown)
 
