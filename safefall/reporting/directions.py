@@ -182,7 +182,8 @@ def _load(path: Path, parser: argparse.ArgumentParser) -> dict[str, Any]:
     if not isinstance(sweep, dict) or "falls" not in sweep or "controller" not in sweep:
         parser.error(f"{path} is not a generalisation sweep (no 'falls' / 'controller')")
     if sweep["controller"] == "policy":  # name a trained controller by its folder (controllers/forward -> "forward")
-        sweep = {**sweep, "controller": path.resolve().parent.name}
+        folder = path.resolve().parent  # a Hydra run directory is a timestamp: name it by its parent (any-seed0)
+        sweep = {**sweep, "controller": folder.parent.name if folder.name[:1].isdigit() else folder.name}
     return sweep
 
 
