@@ -46,11 +46,12 @@ def _peak(cases: dict[str, Any], metric: str) -> float | None:
     return float(max(values)) if values else None
 
 
-def _case_fields(cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
-    """What the test cases say (head hits, head speed, torso/waist against the baseline, rubric, realism)."""
+def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    """A scorecard from test cases alone; the validation and training fields are filled by the caller."""
     force = lambda c: c["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
     counts = summary(cases)
     return {
+        "run": run, "direction": direction, "controller": controller,
         "head_hits": counts["head_hits"], "cases": counts["cases"],
         "max_head_impact_velocity_mps": counts["max_head_impact_velocity_mps"],
         "torso_waist_above_baseline": sum(force(c) > force(base[n]) for n, c in cases.items() if n in base) if base else None,
@@ -59,6 +60,8 @@ def _case_fields(cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
         "max_overshoot_deg": _peak(cases, "e5_max_overshoot_deg"),
         "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
         "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
+        "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
+        "wall_clock_min": None,
     }
 
 
@@ -74,12 +77,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"{folder}: no results.json (a training run or task=evaluate writes one)")
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
-    card: dict[str, Any] = {
-        "run": str(folder), "direction": r["direction"], "controller": r["controller"],
-        **_case_fields(cases, base),
-        "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
-        "wall_clock_min": None,
-    }
+    card = _card(str(folder), r["direction"], r["controller"], cases, base)
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -97,10 +95,8 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         for d in DIRECTIONS:
             own = {n: c for n, c in cases.items() if n.startswith(f"{d}_")}
             if own:
-                sub = {"run": f"{folder} [{d}]", "direction": d, "controller": r["controller"],
-                       **_case_fields(own, {n: c for n, c in base.items() if n in own}),
-                       "validation_selected": None, "validation_last": None, "selected_steps": None,
-                       "steps": None, "wall_clock_min": None}
+                sub = _card(str(folder), d, r["controller"], own, {n: c for n, c in base.items() if n in own})
+                sub["part"] = d
                 sub["misses"] = misses(sub)
                 card["by_direction"][d] = sub
     return card
@@ -148,7 +144,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            _name(Path(c["run"].split(" [")[0])) + ("" if " [" not in c["run"] else " [" + c["run"].split(" [")[1]),
+            _name(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else ""),
             c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
