@@ -267,6 +267,15 @@ def test_fast_any_preset_is_the_forward_configuration_for_longer(make_cfg):
     assert whole.train == forward.train
 
 
+@pytest.mark.parametrize("direction", ["left", "right"])
+def test_fast_sideways_presets_are_the_forward_configuration(make_cfg, direction):
+    """preset=fast direction=left/right (issue 18's directional sideways controllers) train
+    forward's learner, reward and time limit, so they compare with controllers/forward as equals."""
+    side, forward = make_cfg("preset=fast", f"direction={direction}"), make_cfg("preset=fast")
+    assert side.agent == forward.agent and side.env == forward.env and side.train == forward.train
+    assert side.direction.name == direction
+
+
 def test_a_command_line_override_beats_the_fast_presets_forward_part(make_cfg):
     assert make_cfg("preset=fast", "env.reward.upright=0").env.reward.upright == 0
 

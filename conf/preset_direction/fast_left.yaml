@@ -1,0 +1,10 @@
+# @package _global_
+# The fast preset's left specialisation (composed after preset/fast.yaml when direction=left; see
+# conf/config.yaml): the forward part (fast_forward.yaml) unchanged, for a directional sideways
+# controller (issue 18: does a controller trained on left falls alone beat locked, and the
+# any-direction controller, on its own cases?). Forward's rather than backward's because the
+# direction's entropy target is forward's (conf/direction/left.yaml) and it takes twice the steps per
+# minute. 55 minutes, two runs side by side, as the directional controllers of issue 17.
+defaults:
+  - fast_forward
+  - _self_
