@@ -88,3 +88,15 @@ def test_cli_names_a_missing_sweep_and_the_command_that_writes_one(tmp_path, cap
     with pytest.raises(SystemExit):
         main([str(tmp_path / "nope.json"), "--baseline", str(tmp_path / "nope.json")])
     assert "task=generalise" in capsys.readouterr().err
+
+
+def test_cli_names_a_hydra_run_by_its_seed_folder_and_date(tmp_path, capsys):
+    """A training run's sweep lies in outputs/train/any-seed0/<start time>/: the report calls it
+    any-seed0/<date>, as the scorecard does, not by the timestamp alone."""
+    run = tmp_path / "any-seed0" / "2026-12-17_03-01-12"
+    run.mkdir(parents=True)
+    a, b = run / "generalise_policy.json", tmp_path / "generalise_locked.json"
+    a.write_text(json.dumps(_sweep("policy", lambda p, d, s: d == 90)))
+    b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
+    main([str(a), "--baseline", str(b)])
+    assert "any-seed0/2026-12-17 against locked" in capsys.readouterr().out

@@ -27,6 +27,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from safefall.reporting.tables import run_label
+
 #: The pooled row over every arm pose.
 ALL_POSES = "all"
 
@@ -182,8 +184,7 @@ def _load(path: Path, parser: argparse.ArgumentParser) -> dict[str, Any]:
     if not isinstance(sweep, dict) or "falls" not in sweep or "controller" not in sweep:
         parser.error(f"{path} is not a generalisation sweep (no 'falls' / 'controller')")
     if sweep["controller"] == "policy":  # name a trained controller by its folder (controllers/forward -> "forward")
-        folder = path.resolve().parent  # a Hydra run directory is a timestamp: name it by its parent (any-seed0)
-        sweep = {**sweep, "controller": folder.parent.name if folder.name[:1].isdigit() else folder.name}
+        sweep = {**sweep, "controller": run_label(path.resolve().parent)}
     return sweep
 
 

@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from safefall.reporting.evaluate import summary
-from safefall.reporting.tables import format_rows
+from safefall.reporting.tables import format_rows, run_label
 from safefall.simulation.falls import DIRECTIONS
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
@@ -128,11 +128,6 @@ def misses(card: dict[str, Any]) -> list[str]:
     return out
 
 
-def _name(path: Path) -> str:
-    """A run's folder name, or its parent's where the folder is a Hydra timestamp (``2026-12-16_18-56-25``)."""
-    return f"{path.parent.name}/{path.name[:10]}" if path.name[:1].isdigit() else path.name
-
-
 def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> str:
     """One row per run; ``*`` after a value that misses the bar."""
     f = lambda x, fmt: "-" if x is None else fmt.format(x)  # noqa: E731
@@ -144,7 +139,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            _name(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else ""),
+            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else ""),
             c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
