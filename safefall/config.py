@@ -101,6 +101,7 @@ class AgentConfig:
     rewrite_lambda: float = 0.98  # reward modification discount lambda
     rewrite_horizon: int = 20  # reward modification time horizon T
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
+    normalise_inputs: bool = False  # not in the thesis: every network divides its inputs by their max |value| (the probe's), so Adam steps all first-layer weights alike
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)

@@ -51,6 +51,27 @@ def test_every_network_gets_the_scaled_first_layer():
         assert (first.weight.detach().abs() <= 1 / (math.sqrt(n_in) * s) + 1e-7).all()
 
 
+def test_normalised_inputs_are_divided_by_their_scale_before_the_first_layer():
+    """agent.normalise_inputs: every network sees obs / max|obs|, and Eq. 4.2 draws its first layer
+    as for inputs of scale 1 (bound 1 / sqrt(n)), the same function at initialisation as Eq. 4.2."""
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, normalise_inputs=True))
+    scale = torch.tensor([0.5, 10.0, 1000.0])
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(2,)), scale, cfg)
+    obs = torch.randn(5, 3) * scale
+    for net, inputs in ((value.module, obs), (qvalue.module.mlp, torch.cat([obs, torch.rand(5, 2)], -1))):
+        norm, mlp = net
+        first = next(m for m in mlp.modules() if isinstance(m, nn.Linear))
+        assert (first.weight.detach().abs() <= 1 / math.sqrt(first.in_features) + 1e-7).all()
+        torch.testing.assert_close(net(inputs), mlp(inputs / torch.cat([scale, torch.ones(inputs.shape[-1] - 3)])))
+    assert "0.inv_scale" in value.module.state_dict()  # the scale travels with a saved network
+
+
+def test_without_normalisation_the_networks_keep_the_thesis_layout():
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32))
+    _, _, value = make_sac_agent(Bounded(-1, 1, shape=(2,)), torch.ones(3), cfg)
+    assert not any(k.endswith("inv_scale") for k in value.state_dict())
+
+
 def test_networks_follow_table_1():
     cfg = OmegaConf.structured(AgentConfig())
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(97), cfg)

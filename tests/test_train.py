@@ -117,6 +117,17 @@ def test_resuming_with_another_policy_averaging_is_a_clear_error(make_cfg, tmp_p
                               "agent.policy_average_tau=0.01")), run)
 
 
+def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_path):
+    """agent.normalise_inputs is saved in policy.pt: evaluating the folder needs no override."""
+    from safefall.reporting.evaluate import evaluate
+    run = tmp_path / "run"
+    run.mkdir()
+    first = train(make_cfg(*small(tmp_path, "train.steps=150", "agent.loss=fused", "agent.normalise_inputs=true")), run)
+    assert load(run / "policy.pt")["normalise_inputs"] is True
+    again = evaluate(make_cfg(*small(tmp_path), "task=evaluate", "controller=policy", f"checkpoint={run}"))
+    assert again["cases"] == first["cases"]
+
+
 def test_the_fused_loss_trains_checkpoints_and_resumes(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()

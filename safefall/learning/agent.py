@@ -25,6 +25,12 @@ differ, the mapping is written down here:
   each of the two Q-nets on its own half of the batch.
 * **Initialisation.** Eq. 4.2 scales each first-layer weight column by the max |value| of its input
   (:func:`input_scaled_init_`); the other layers keep PyTorch's default (Eq. 4.3).
+* **Input normalisation** (``agent.normalise_inputs``, not in the thesis, off by default): every
+  network divides its inputs by the same max |value| (:class:`InputScale`) and Eq. 4.2 then draws
+  the first layer as for inputs of scale 1. At initialisation the two are the same function;
+  under Adam they are not. Adam moves every weight by about the learning rate whatever its size,
+  so a first-layer weight of an input that reaches 1,200 (Eq. 4.2 starts it near 1e-4) grows
+  relatively a thousand times faster than one of an input that reaches 1.
 """
 
 from __future__ import annotations
@@ -67,17 +73,32 @@ def input_scaled_init_(layer: nn.Linear, max_abs: torch.Tensor) -> None:
         layer.weight.copy_((torch.rand_like(layer.weight) * 2 - 1) * bound)
 
 
+class InputScale(nn.Module):
+    """Divides a network's inputs by their max |value| (``agent.normalise_inputs``): each input
+    then lies in about [-1, 1]. The scale is a buffer, so it travels in the state dict."""
+
+    def __init__(self, max_abs: torch.Tensor):
+        super().__init__()
+        self.register_buffer("inv_scale", 1.0 / torch.as_tensor(max_abs, dtype=torch.float32).reshape(-1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.inv_scale
+
+
 def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | None, device,
-         layer_norm: bool = False) -> MLP:
-    """2 x 512 ReLU by default (Table 1); ``layer_norm`` puts a LayerNorm before every ReLU."""
+         layer_norm: bool = False) -> nn.Module:
+    """2 x 512 ReLU by default (Table 1); ``layer_norm`` puts a LayerNorm before every ReLU.
+    With ``agent.normalise_inputs`` an :class:`InputScale` by ``scale`` comes first, and Eq. 4.2
+    sees inputs of scale 1."""
     units = int(cfg.hidden_units)
     norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": units}} if layer_norm else {}
     net = MLP(in_features=in_features, out_features=out_features, num_cells=[units] * int(cfg.hidden_layers),
               activation_class=nn.ReLU, device=device, **norm)
+    normalise = scale is not None and bool(cfg.get("normalise_inputs", False))
     if scale is not None and cfg.input_scaled_init:
         first = next(m for m in net.modules() if isinstance(m, nn.Linear))
-        input_scaled_init_(first, scale)
-    return net
+        input_scaled_init_(first, torch.ones_like(scale) if normalise else scale)
+    return nn.Sequential(InputScale(scale).to(device), net) if normalise else net
 
 
 def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any, device: str | torch.device = "cpu",

@@ -330,5 +330,6 @@ def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
 def save_policy(path: Path, actor, input_scale: torch.Tensor, cfg: Any) -> None:
     """A shipped controller: the actor's state dict and what rebuilding it needs (config.yaml beside it)."""
     ckpt.save_atomic({"actor": {k: v.cpu() for k, v in actor.state_dict().items()}, "input_scale": input_scale.cpu(),
-                      "hidden_units": int(cfg.agent.hidden_units), "hidden_layers": int(cfg.agent.hidden_layers)}, path)
+                      "hidden_units": int(cfg.agent.hidden_units), "hidden_layers": int(cfg.agent.hidden_layers),
+                      "normalise_inputs": bool(cfg.agent.get("normalise_inputs", False))}, path)
 

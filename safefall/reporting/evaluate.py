@@ -80,7 +80,7 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     saved = ckpt.load(file)
     try:
         arch = OmegaConf.create({"hidden_units": saved["hidden_units"], "hidden_layers": saved["hidden_layers"],
-                                 "input_scaled_init": False})
+                                 "input_scaled_init": False, "normalise_inputs": bool(saved.get("normalise_inputs", False))})
         actor, _, _ = make_sac_agent(Bounded(-1.0, 1.0, shape=(len(ACTUATED_JOINTS),)), saved["input_scale"], arch, device)
         actor.load_state_dict(saved["actor"])
     except (KeyError, RuntimeError, TypeError) as err:
