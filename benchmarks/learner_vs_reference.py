@@ -40,12 +40,17 @@ def mlp(inputs: int, outputs: int, width: int = 256) -> nn.Sequential:
 class ReferenceSAC:
     """SAC v2 in plain PyTorch (the recipe in the module docstring)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray):
+    def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, alpha_init: float = 1.0,
+                 joint: bool = False):
+        """``alpha_init`` and ``joint`` (one step for all three losses, the actor's on the Q-nets
+        before their step, as safefall's ``train.make_update`` does) make the reference like safefall
+        in one respect at a time, to measure what each difference costs."""
+        self.joint = joint
         self.actor = mlp(obs_dim, 2 * act_dim)
         self.q = nn.ModuleList([mlp(obs_dim + act_dim, 1), mlp(obs_dim + act_dim, 1)])
         self.q_target = nn.ModuleList([mlp(obs_dim + act_dim, 1), mlp(obs_dim + act_dim, 1)])
         self.q_target.load_state_dict(self.q.state_dict())
-        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.log_alpha = torch.full((1,), math.log(alpha_init), requires_grad=True)
         self.target_entropy = -float(act_dim)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
         self.q_opt = torch.optim.Adam(self.q.parameters(), lr=1e-3)
@@ -73,32 +78,44 @@ class ReferenceSAC:
                                                           - alpha * next_log_prob)
         x = torch.cat([obs, action], -1)
         q_loss = sum(F.mse_loss(net(x).squeeze(-1), target) for net in self.q)
-        self.q_opt.zero_grad()
-        q_loss.backward()
-        self.q_opt.step()
-        new_action, log_prob = self.act(obs)
-        actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
-        self.actor_opt.zero_grad()
-        actor_loss.backward()
-        self.actor_opt.step()
-        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-        self.alpha_opt.zero_grad()
-        alpha_loss.backward()
-        self.alpha_opt.step()
+        if self.joint:  # safefall's order: every loss on the networks as they were, then all steps
+            new_action, log_prob = self.act(obs)
+            self.q.requires_grad_(False)
+            actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
+            self.q.requires_grad_(True)
+            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            for opt in (self.q_opt, self.actor_opt, self.alpha_opt):
+                opt.zero_grad()
+            (q_loss + actor_loss + alpha_loss).backward()
+            for opt in (self.q_opt, self.actor_opt, self.alpha_opt):
+                opt.step()
+        else:  # CleanRL's: the critics step first, the actor then reads the updated critics
+            self.q_opt.zero_grad()
+            q_loss.backward()
+            self.q_opt.step()
+            new_action, log_prob = self.act(obs)
+            actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
+            self.actor_opt.zero_grad()
+            actor_loss.backward()
+            self.actor_opt.step()
+            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            self.alpha_opt.zero_grad()
+            alpha_loss.backward()
+            self.alpha_opt.step()
         with torch.no_grad():
             for p, t in zip(self.q.parameters(), self.q_target.parameters()):
                 t.lerp_(p, tau)
 
 
 def run_reference(task: str, steps: int, seed: int, random_steps: int = 1000, batch: int = 256,
-                  eval_episodes: int = 10) -> tuple[float, float]:
+                  eval_episodes: int = 10, **variant) -> tuple[float, float]:
     """Train the reference for ``steps`` environment steps; (mean-action return, wall-clock s)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     env = gym.make(task)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     low, high = env.action_space.low, env.action_space.high
-    agent = ReferenceSAC(obs_dim, act_dim, low, high)
+    agent = ReferenceSAC(obs_dim, act_dim, low, high, **variant)
     buf = {"obs": np.zeros((steps, obs_dim), np.float32), "action": np.zeros((steps, act_dim), np.float32),
            "reward": np.zeros(steps, np.float32), "next_obs": np.zeros((steps, obs_dim), np.float32),
            "terminated": np.zeros(steps, np.float32)}
@@ -156,15 +173,24 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--safefall-args", nargs="*", default=[], help="extra overrides for safefall's run")
+    parser.add_argument("--only", choices=["both", "reference", "safefall"], default="both",
+                        help="run one side (an ablation of the other side's run)")
+    parser.add_argument("--reference-alpha-init", type=float, default=1.0,
+                        help="the reference's initial alpha (safefall's env=gym starts at 1/|A|)")
+    parser.add_argument("--reference-joint", action="store_true",
+                        help="the reference steps all three losses at once, as safefall does")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"{'task':24s} {'steps':>7s} {'reference':>10s} {'safefall':>9s} {'ratio':>6s} "
           f"{'ref. s':>7s} {'safefall s':>10s}", flush=True)
     for item in args.tasks:
         task, steps = item.split(":")
-        ref, ref_s = run_reference(task, int(steps), args.seed)
-        ours, ours_s = run_safefall(task, int(steps), args.seed, args.threads, args.safefall_args)
-        ratio = ours / ref if ref else float("nan")
+        nan = (float("nan"), float("nan"))
+        ref, ref_s = (run_reference(task, int(steps), args.seed, alpha_init=args.reference_alpha_init,
+                                    joint=args.reference_joint) if args.only != "safefall" else nan)
+        ours, ours_s = (run_safefall(task, int(steps), args.seed, args.threads, args.safefall_args)
+                        if args.only != "reference" else nan)
+        ratio = ours / ref if ref else float("nan")  # nan where a side was not run
         print(f"{task:24s} {int(steps):7d} {ref:10.1f} {ours:9.1f} {ratio:6.2f} {ref_s:7.0f} {ours_s:10.0f}", flush=True)
 
 
