@@ -15,7 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.simulation.actuation import MotorConfig
-from safefall.learning.agent import SAC_VERSIONS
+from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS
 from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.reward import RewardWeights
@@ -92,7 +92,8 @@ class AgentConfig:
     lr: float = 1e-4  # policy learning rate (and the critics', unless critic_lr)
     critic_lr: Optional[float] = None  # Q- and state-value learning rate; None = lr (Table 1: one rate for all)
     alpha_lr: float = 3e-4  # entropy weight learning rate
-    alpha_init: float = 1.0  # initial entropy weight, on the thesis's per-actuator scale
+    alpha_init: float = 1.0  # initial entropy weight, on the scale agent.alpha_scale names
+    alpha_scale: str = "per_actuator"  # per_actuator: alpha weighs the mean log-probability over the M actuators (Eq. 3.6-3.9; TorchRL's alpha = alpha_init / M); summed: the textbook's alpha on the summed log-probability (env=gym: alpha starts at 1 as in CleanRL / SB3)
     gamma: float = 0.99  # Bellman discount
     tau: float = 0.01  # Polyak rate of the state-value target
     buffer_size: int = 20000  # replay buffer (transitions); small on purpose (4.1.1)
@@ -263,6 +264,7 @@ def validate(cfg: Any) -> None:
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
     choice("agent.loss", cfg.agent.loss, ("torchrl", "fused"))
     choice("agent.version", cfg.agent.version, SAC_VERSIONS)
+    choice("agent.alpha_scale", cfg.agent.alpha_scale, ALPHA_SCALES)
     if cfg.agent.critic_lr is not None:
         positive("agent.critic_lr", cfg.agent.critic_lr)
     a, t = cfg.agent, cfg.train

@@ -92,6 +92,17 @@ def test_per_actuator_entropy_maps_to_torchrl_summed_target(h_min, expected):
     assert loss.log_alpha.exp().item() == pytest.approx(1.0 / 8)
 
 
+@pytest.mark.parametrize("loss_kind", ["torchrl", "fused"])
+@pytest.mark.parametrize("scale,expected", [("per_actuator", 2.0 / 8), ("summed", 2.0)])
+def test_alpha_init_is_read_on_the_scale_agent_alpha_scale_names(loss_kind, scale, expected):
+    """per_actuator (the thesis): alpha_init weighs the mean log-probability, so TorchRL's alpha is
+    alpha_init / M; summed (env=gym, the textbook): alpha_init is TorchRL's alpha itself."""
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16, alpha_init=2.0, alpha_scale=scale, loss=loss_kind))
+    actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(4), cfg)
+    loss, _ = make_loss_module(actor, qvalue, value, cfg, 8, 0.0)
+    assert loss.log_alpha.exp().item() == pytest.approx(expected)
+
+
 def test_value_form_of_sac_with_a_polyak_value_target():
     cfg = OmegaConf.structured(AgentConfig(hidden_units=16))
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(4), cfg)

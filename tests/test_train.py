@@ -405,6 +405,9 @@ def test_env_gym_defaults_to_the_textbook_sac(make_cfg):
             gym.agent.hidden_units, gym.agent.input_scaled_init) == ("v2", 3e-4, 1e-3, 256, 0.005, 256, False)
     assert (fall.agent.version, fall.agent.lr, fall.agent.critic_lr, fall.agent.batch_size) == ("v1", 1e-4, None, 128)
     assert gym.direction.min_entropy == -1.0 and fall.direction.min_entropy == 0.0
+    # the textbook's schedule: alpha from 1 on the summed log-probability, the policy current at every step
+    assert (gym.agent.alpha_scale, gym.train.steps_per_batch) == ("summed", 1)
+    assert (fall.agent.alpha_scale, fall.train.steps_per_batch) == ("per_actuator", 10)
     validate(gym)
 
 

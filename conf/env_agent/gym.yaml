@@ -12,6 +12,9 @@ agent:
   batch_size: 256
   buffer_size: 1000000    # every transition of a run of up to a million steps
   tau: 0.005              # Polyak rate of the Q targets
+  alpha_scale: summed     # alpha starts at 1 on the summed log-probability, not at 1/|A| (the thesis's per-actuator scale)
   input_scaled_init: false  # Eq. 4.2 is for the fall task's inputs of very different magnitude
+train:
+  steps_per_batch: 1      # the policy acts on the weights of the last update, as the textbook's loop does
 direction:
   min_entropy: -1.0       # target entropy -1 per action dimension (-|A|, SAC's usual); honoured with env=gym

@@ -17,7 +17,10 @@ differ, the mapping is written down here:
   equals (1/M) x TorchRL's -log(alpha) (sum log pi + M H_min), so ``target_entropy = M x H_min``
   (0 forward, -4 backward for H_min = 0 / -0.5 and M = 8); Adam is invariant to the 1/M scale of
   the gradient. In the Q and policy losses alpha multiplies the *sum* in TorchRL, so TorchRL's
-  alpha is the thesis's divided by M: ``alpha_init`` is given on the thesis's scale and divided.
+  alpha is the thesis's divided by M: ``alpha_init`` is given on the thesis's scale and divided
+  (``agent.alpha_scale=per_actuator``, the default). ``env=gym`` gives it on TorchRL's, the
+  textbook's, scale (``summed``: alpha starts at 1 whatever the action dimension, as CleanRL's and
+  Stable-Baselines3's SAC do).
 * **Targets.** v1: the value target uses the current Q-nets and policy (no Q or actor target
   networks, ``delay_qvalue=False``); only the state value has a Polyak-averaged target (tau).
   v2: the Q-nets have Polyak targets (tau), the actor none.
@@ -48,6 +51,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 SAC_VERSIONS = ("v1", "v2")
+ALPHA_SCALES = ("per_actuator", "summed")  # what agent.alpha_init is given on (initial_alpha)
 
 
 def _clamped_exp(x: torch.Tensor) -> torch.Tensor:
@@ -131,6 +135,14 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
     return actor, qvalue, value
 
 
+def initial_alpha(cfg: Any, n_actuators: int) -> float:
+    """TorchRL's (summed-scale) initial alpha for ``agent.alpha_init`` on ``agent.alpha_scale``."""
+    scale = cfg.get("alpha_scale", "per_actuator")
+    if scale not in ALPHA_SCALES:
+        raise ValueError(f"unknown agent.alpha_scale={scale!r}; valid choices: {list(ALPHA_SCALES)}")
+    return float(cfg.alpha_init) / (n_actuators if scale == "per_actuator" else 1)
+
+
 def target_entropy(per_actuator: float, n_actuators: int) -> float:
     """TorchRL's summed target entropy for the thesis's per-actuator minimum entropy H_min."""
     return float(per_actuator) * int(n_actuators)
@@ -152,7 +164,7 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
         q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]
         loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
-                            alpha_init=float(cfg.alpha_init) / n_actuators,
+                            alpha_init=initial_alpha(cfg, n_actuators),
                             target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
                             gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,
                             caps_temporal=float(cfg.get("caps_temporal", 0.0)),
@@ -161,7 +173,7 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
         return loss, FusedSoftUpdate(loss, tau=float(cfg.tau))
     loss = SACLoss(
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",
-        alpha_init=float(cfg.alpha_init) / n_actuators,
+        alpha_init=initial_alpha(cfg, n_actuators),
         target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
         delay_actor=False, delay_qvalue=v2, delay_value=not v2,
     )
