@@ -41,14 +41,14 @@ class ReferenceSAC:
     """SAC v2 in plain PyTorch (the recipe in the module docstring)."""
 
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, alpha_init: float = 1.0,
-                 joint: bool = False):
+                 joint: bool = False, width: int = 256):
         """``alpha_init`` and ``joint`` (one step for all three losses, the actor's on the Q-nets
         before their step, as safefall's ``train.make_update`` does) make the reference like safefall
         in one respect at a time, to measure what each difference costs."""
         self.joint = joint
-        self.actor = mlp(obs_dim, 2 * act_dim)
-        self.q = nn.ModuleList([mlp(obs_dim + act_dim, 1), mlp(obs_dim + act_dim, 1)])
-        self.q_target = nn.ModuleList([mlp(obs_dim + act_dim, 1), mlp(obs_dim + act_dim, 1)])
+        self.actor = mlp(obs_dim, 2 * act_dim, width)
+        self.q = nn.ModuleList([mlp(obs_dim + act_dim, 1, width), mlp(obs_dim + act_dim, 1, width)])
+        self.q_target = nn.ModuleList([mlp(obs_dim + act_dim, 1, width), mlp(obs_dim + act_dim, 1, width)])
         self.q_target.load_state_dict(self.q.state_dict())
         self.log_alpha = torch.full((1,), math.log(alpha_init), requires_grad=True)
         self.target_entropy = -float(act_dim)
@@ -78,30 +78,23 @@ class ReferenceSAC:
                                                           - alpha * next_log_prob)
         x = torch.cat([obs, action], -1)
         q_loss = sum(F.mse_loss(net(x).squeeze(-1), target) for net in self.q)
-        if self.joint:  # safefall's order: every loss on the networks as they were, then all steps
-            new_action, log_prob = self.act(obs)
-            self.q.requires_grad_(False)
-            actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
-            self.q.requires_grad_(True)
-            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-            for opt in (self.q_opt, self.actor_opt, self.alpha_opt):
-                opt.zero_grad()
-            (q_loss + actor_loss + alpha_loss).backward()
-            for opt in (self.q_opt, self.actor_opt, self.alpha_opt):
-                opt.step()
-        else:  # CleanRL's: the critics step first, the actor then reads the updated critics
-            self.q_opt.zero_grad()
+        self.q_opt.zero_grad()
+        if not self.joint:  # CleanRL's order: the critics step first, the actor then reads them updated
             q_loss.backward()
             self.q_opt.step()
-            new_action, log_prob = self.act(obs)
-            actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
-            self.actor_opt.zero_grad()
-            actor_loss.backward()
-            self.actor_opt.step()
-            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-            self.alpha_opt.zero_grad()
-            alpha_loss.backward()
-            self.alpha_opt.step()
+        new_action, log_prob = self.act(obs)
+        self.q.requires_grad_(False)  # the actor loss trains the actor only
+        actor_loss = (alpha * log_prob - self.min_q(self.q, obs, new_action)).mean()
+        self.q.requires_grad_(True)
+        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        self.actor_opt.zero_grad()
+        self.alpha_opt.zero_grad()
+        # joint (safefall's order): every loss on the networks as they were, then all steps
+        (actor_loss + alpha_loss + (q_loss if self.joint else 0.0)).backward()
+        if self.joint:
+            self.q_opt.step()
+        self.actor_opt.step()
+        self.alpha_opt.step()
         with torch.no_grad():
             for p, t in zip(self.q.parameters(), self.q_target.parameters()):
                 t.lerp_(p, tau)
@@ -176,7 +169,7 @@ def main() -> None:
     parser.add_argument("--only", choices=["both", "reference", "safefall"], default="both",
                         help="run one side (an ablation of the other side's run)")
     parser.add_argument("--reference-alpha-init", type=float, default=1.0,
-                        help="the reference's initial alpha (safefall's env=gym starts at 1/|A|)")
+                        help="the reference's initial alpha (1/|A| is the thesis's per-actuator start, agent.alpha_scale=per_actuator)")
     parser.add_argument("--reference-joint", action="store_true",
                         help="the reference steps all three losses at once, as safefall does")
     args = parser.parse_args()

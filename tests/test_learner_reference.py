@@ -44,12 +44,8 @@ def pair():
     cfg = OmegaConf.structured(AgentConfig(hidden_units=32, version="v2", input_scaled_init=False))
     actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, _ = make_loss_module(actor, q, v, cfg, ACT, -1.0)
-    mod = _reference_module()
-    ref = mod.ReferenceSAC(OBS, ACT, -torch.ones(ACT).numpy(), torch.ones(ACT).numpy())
-    # the reference's width is 256; rebuild its networks at the test's 32
-    ref.actor = mod.mlp(OBS, 2 * ACT, 32)
-    ref.q = torch.nn.ModuleList([mod.mlp(OBS + ACT, 1, 32), mod.mlp(OBS + ACT, 1, 32)])
-    ref.q_target = torch.nn.ModuleList([mod.mlp(OBS + ACT, 1, 32), mod.mlp(OBS + ACT, 1, 32)])
+    ref = _reference_module().ReferenceSAC(OBS, ACT, -torch.ones(ACT).numpy(), torch.ones(ACT).numpy(),
+                                           joint=True, width=32)
     _copy_mlp(loss.actor_network_params, None, ref.actor, ("module", "0", "module", "0"))
     for i in range(2):
         _copy_mlp(loss.qvalue_network_params, i, ref.q[i], ("module", "mlp"))
@@ -57,13 +53,6 @@ def pair():
     with torch.no_grad():
         ref.log_alpha.copy_(loss.log_alpha.detach().reshape(1))
     return loss, ref
-
-
-def _noise(monkeypatch, draws):
-    """Both sides draw the Gaussian noise of their two policy samples (next state, then state) from ``draws``."""
-    queue = list(draws)
-    monkeypatch.setattr(normal_module, "_standard_normal", lambda shape, dtype, device: queue.pop(0).reshape(shape))
-    return queue
 
 
 def _batch(terminated: torch.Tensor) -> TensorDict:
@@ -74,19 +63,11 @@ def _batch(terminated: torch.Tensor) -> TensorDict:
                        ("next", "done"): terminated.clone(), ("next", "terminated"): terminated.clone()}, [N])
 
 
-def _reference_gradients(ref, batch, eps_next, eps_now) -> None:
+def _reference_gradients(ref, batch) -> None:
     """One reference update in its joint form (every loss on the weights before the step, as
     safefall steps): afterwards each weight's ``.grad`` holds the gradient it stepped along."""
-    draws = [eps_next, eps_now]
-    original = torch.randn_like
-    torch.randn_like = lambda x: draws.pop(0)
-    try:
-        ref.joint = True
-        ref.update(batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
-                   batch["next", "observation"], batch["next", "terminated"].squeeze(-1).float())
-    finally:
-        torch.randn_like = original
-    assert not draws, "the reference drew a different number of policy samples"
+    ref.update(batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
+               batch["next", "observation"], batch["next", "terminated"].squeeze(-1).float())
 
 
 @pytest.mark.parametrize("terminal_share", [0.0, 0.5])
@@ -97,10 +78,14 @@ def test_safefall_sac_v2_steps_along_the_reference_gradients(pair, monkeypatch, 
     g = torch.Generator().manual_seed(2)
     eps_next, eps_now = torch.randn(N, ACT, generator=g), torch.randn(N, ACT, generator=g)
 
-    _noise(monkeypatch, [eps_next, eps_now])
+    # both sides draw the noise of their two policy samples (next state, then state) from these
+    ours_draws, theirs_draws = [eps_next, eps_now], [eps_next, eps_now]
+    monkeypatch.setattr(normal_module, "_standard_normal", lambda shape, dtype, device: ours_draws.pop(0).reshape(shape))
+    monkeypatch.setattr(torch, "randn_like", lambda x: theirs_draws.pop(0))
     ours = loss(batch.clone())
     sum(ours[k] for k in LOSSES if k in ours.keys()).backward()
-    _reference_gradients(ref, batch, eps_next, eps_now)
+    _reference_gradients(ref, batch)
+    assert not ours_draws and not theirs_draws, "a side drew a different number of policy samples"
 
     actor_grads = loss.actor_network_params.grad
     for name, param in ref.actor.named_parameters():
