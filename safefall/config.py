@@ -15,7 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.simulation.actuation import MotorConfig
-from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS
+from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.reward import RewardWeights
@@ -104,6 +104,7 @@ class AgentConfig:
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     normalise_inputs: bool = False  # not in the thesis: every network divides its inputs by their max |value| (the probe's), so Adam steps all first-layer weights alike
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
+    update_order: str = "joint"  # joint: every loss on the networks before the step, one Adam step (as TorchRL's sota SAC steps); sequential: the critics step first and the actor's loss reads them stepped (Haarnoja et al. 2018b, CleanRL)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
     critic_layer_norm: bool = False  # not in the thesis: LayerNorm after every hidden layer of the Q- (and V-) nets, a critic that learns faster per sample (Ball et al. 2023)
@@ -265,6 +266,7 @@ def validate(cfg: Any) -> None:
     choice("agent.loss", cfg.agent.loss, ("torchrl", "fused"))
     choice("agent.version", cfg.agent.version, SAC_VERSIONS)
     choice("agent.alpha_scale", cfg.agent.alpha_scale, ALPHA_SCALES)
+    choice("agent.update_order", cfg.agent.update_order, UPDATE_ORDERS)
     if cfg.agent.critic_lr is not None:
         positive("agent.critic_lr", cfg.agent.critic_lr)
     a, t = cfg.agent, cfg.train

@@ -46,6 +46,19 @@ def test_each_loss_trains_only_its_own_network(key, owners):
     assert touched == owners
 
 
+@pytest.mark.parametrize("version,critics", [("v1", {"q1", "q2", "value"}), ("v2", {"q1", "q2"})])
+def test_the_sequential_orders_halves_train_the_critics_then_the_actor_and_alpha(version, critics):
+    """agent.update_order=sequential: the first half's backward reaches only the critics, the
+    second's only the actor and log alpha, so each Adam step moves only its own networks."""
+    _, loss, _, _ = _fused(version=version)
+    for half, owners in ((loss.critic_losses, critics), (loss.policy_losses, {"actor_net", "log_alpha"})):
+        loss.zero_grad(set_to_none=True)
+        out = half(_batch())
+        sum(out[k] for k in ("loss_qvalue", "loss_value", "loss_actor", "loss_alpha") if k in out.keys()).backward()
+        touched = {name.split(".")[0] for name, p in loss.named_parameters() if p.grad is not None and p.grad.abs().sum() > 0}
+        assert touched == owners
+
+
 def test_the_critics_share_the_policy_and_are_independent():
     actor, loss, _, _ = _fused()
     assert loss.actor_net is actor.module[0].module  # the collector's policy trains

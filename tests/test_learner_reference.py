@@ -16,8 +16,8 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 
 from safefall.config import AgentConfig
-from safefall.learning.agent import make_loss_module, make_sac_agent
-from safefall.learning.train import LOSSES
+from safefall.learning.agent import make_loss_module, make_optimizer, make_sac_agent
+from safefall.learning.train import LOSSES, make_update
 
 OBS, ACT, N = 11, 3, 64
 
@@ -37,21 +37,26 @@ def _copy_mlp(stacked_or_params, i, net: torch.nn.Sequential, prefix) -> None:
             param.copy_(source[i] if i is not None else source)
 
 
-@pytest.fixture
-def pair():
+def _pair(joint: bool, **agent):
     """safefall's v2 loss (as env=gym builds it) and the reference on the same weights."""
     torch.manual_seed(0)
-    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, version="v2", input_scaled_init=False))
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, version="v2", input_scaled_init=False, **agent))
     actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
-    loss, _ = make_loss_module(actor, q, v, cfg, ACT, -1.0)
+    loss, target_update = make_loss_module(actor, q, v, cfg, ACT, -1.0)
     ref = _reference_module().ReferenceSAC(OBS, ACT, -torch.ones(ACT).numpy(), torch.ones(ACT).numpy(),
-                                           joint=True, width=32)
+                                           alpha_init=float(loss.log_alpha.detach().exp()), joint=joint, width=32)
     _copy_mlp(loss.actor_network_params, None, ref.actor, ("module", "0", "module", "0"))
     for i in range(2):
         _copy_mlp(loss.qvalue_network_params, i, ref.q[i], ("module", "mlp"))
         _copy_mlp(loss.target_qvalue_network_params, i, ref.q_target[i], ("module", "mlp"))
     with torch.no_grad():
         ref.log_alpha.copy_(loss.log_alpha.detach().reshape(1))
+    return loss, ref, cfg, target_update
+
+
+@pytest.fixture
+def pair():
+    loss, ref, _, _ = _pair(joint=True)
     return loss, ref
 
 
@@ -70,18 +75,23 @@ def _reference_gradients(ref, batch) -> None:
                batch["next", "observation"], batch["next", "terminated"].squeeze(-1).float())
 
 
+def _noise(monkeypatch):
+    """Both sides draw the Gaussian noise of their two policy samples (next state, then state)
+    from the same two tensors; returns the two lists, empty once both sides drew both."""
+    g = torch.Generator().manual_seed(2)
+    eps_next, eps_now = torch.randn(N, ACT, generator=g), torch.randn(N, ACT, generator=g)
+    ours_draws, theirs_draws = [eps_next, eps_now], [eps_next, eps_now]
+    monkeypatch.setattr(normal_module, "_standard_normal", lambda shape, dtype, device: ours_draws.pop(0).reshape(shape))
+    monkeypatch.setattr(torch, "randn_like", lambda x: theirs_draws.pop(0))
+    return ours_draws, theirs_draws
+
+
 @pytest.mark.parametrize("terminal_share", [0.0, 0.5])
 def test_safefall_sac_v2_steps_along_the_reference_gradients(pair, monkeypatch, terminal_share):
     loss, ref = pair
     terminated = (torch.arange(N) < int(terminal_share * N)).reshape(N, 1)
     batch = _batch(terminated)
-    g = torch.Generator().manual_seed(2)
-    eps_next, eps_now = torch.randn(N, ACT, generator=g), torch.randn(N, ACT, generator=g)
-
-    # both sides draw the noise of their two policy samples (next state, then state) from these
-    ours_draws, theirs_draws = [eps_next, eps_now], [eps_next, eps_now]
-    monkeypatch.setattr(normal_module, "_standard_normal", lambda shape, dtype, device: ours_draws.pop(0).reshape(shape))
-    monkeypatch.setattr(torch, "randn_like", lambda x: theirs_draws.pop(0))
+    ours_draws, theirs_draws = _noise(monkeypatch)
     ours = loss(batch.clone())
     sum(ours[k] for k in LOSSES if k in ours.keys()).backward()
     _reference_gradients(ref, batch)
@@ -96,4 +106,28 @@ def test_safefall_sac_v2_steps_along_the_reference_gradients(pair, monkeypatch, 
         for name, param in net.named_parameters():
             assert torch.allclose(q_grads[("module", "mlp", *name.split("."))][i], param.grad,
                                   rtol=1e-3, atol=1e-6), f"Q{i} {name}"
+    assert float(loss.log_alpha.grad) == pytest.approx(float(ref.log_alpha.grad), rel=1e-4)
+
+
+def test_sequential_update_order_is_the_textbooks_critics_first_update(monkeypatch):
+    """``agent.update_order=sequential``: the critics step, then the actor's and alpha's losses
+    read the stepped critics, as the reference's own (non-joint) update does. After one update of
+    each, the Q-nets hold the same weights and the actor and log alpha the same gradients; both
+    depend on the order (the joint update's actor gradient reads the critics before their step)."""
+    loss, ref, cfg, target_update = _pair(joint=False, update_order="sequential", lr=3e-4, critic_lr=1e-3)
+    update = make_update(loss, make_optimizer(loss, cfg), target_update, order="sequential")
+    batch = _batch(torch.zeros(N, 1, dtype=torch.bool))
+    ours_draws, theirs_draws = _noise(monkeypatch)
+    update(batch.clone())
+    _reference_gradients(ref, batch)
+    assert not ours_draws and not theirs_draws, "a side drew a different number of policy samples"
+
+    q_params = loss.qvalue_network_params
+    for i, net in enumerate(ref.q):
+        for name, param in net.named_parameters():
+            assert torch.allclose(q_params[("module", "mlp", *name.split("."))][i], param, atol=1e-6), f"Q{i} {name}"
+    actor_grads = loss.actor_network_params.grad
+    for name, param in ref.actor.named_parameters():
+        assert torch.allclose(actor_grads[("module", "0", "module", "0", *name.split("."))], param.grad,
+                              rtol=1e-3, atol=1e-6), f"actor {name}"
     assert float(loss.log_alpha.grad) == pytest.approx(float(ref.log_alpha.grad), rel=1e-4)

@@ -40,9 +40,10 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any
+from typing import Any, Callable
 
 import torch
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, add_custom_mapping
 from torch import nn
 from torchrl.data import TensorSpec
@@ -52,6 +53,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 SAC_VERSIONS = ("v1", "v2")
 ALPHA_SCALES = ("per_actuator", "summed")  # what agent.alpha_init is given on (initial_alpha)
+UPDATE_ORDERS = ("joint", "sequential")  # how one update steps the losses (train.make_update)
 
 
 def _clamped_exp(x: torch.Tensor) -> torch.Tensor:
@@ -179,6 +181,31 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
     )
     loss.make_value_estimator(gamma=float(cfg.gamma))
     return loss, SoftUpdate(loss, tau=float(cfg.tau))
+
+
+def loss_phases(loss) -> tuple[Callable[[TensorDictBase], TensorDictBase], Callable[[TensorDictBase], TensorDictBase]]:
+    """The two halves of an update for ``agent.update_order=sequential``: the critics' losses
+    (Q, and V in v1), then the actor's and alpha's on a fresh policy sample, read through the
+    critics as they are after their step (the order of Haarnoja et al. 2018b's Algorithm 1 and of
+    CleanRL). Works on TorchRL's ``SACLoss`` and on the fused loss."""
+    if hasattr(loss, "critic_losses"):  # the fused loss
+        return loss.critic_losses, loss.policy_losses
+
+    def critics(batch: TensorDictBase) -> TensorDictBase:
+        if loss._version == 1:  # TorchRL's v1 (a value network given), as make_loss_module builds it
+            q, _ = loss.qvalue_v1_loss(batch)
+            v, _ = loss.value_loss(batch)
+            return TensorDict({"loss_qvalue": q, "loss_value": v}, [])
+        q, _ = loss.qvalue_v2_loss(batch)
+        return TensorDict({"loss_qvalue": q}, [])
+
+    def policy(batch: TensorDictBase) -> TensorDictBase:
+        loss_actor, meta = loss.actor_loss(batch)
+        log_prob = meta["log_prob"]
+        return TensorDict({"loss_actor": loss_actor, "loss_alpha": loss.alpha_loss(log_prob).mean(),
+                           "alpha": loss.log_alpha.detach().exp(), "entropy": -log_prob.mean()}, [])
+
+    return critics, policy
 
 
 def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:

@@ -98,11 +98,12 @@ class FusedSACLoss(LossModule):
              for net in (self.q1, self.q2)]
         return torch.min(q[0], q[1]).squeeze(-1)
 
-    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+    def _q_loss(self, batch: TensorDictBase, alpha: torch.Tensor) -> torch.Tensor:
+        """Eq. 3.3 for both Q-nets on the whole batch, toward the target of Eq. 3.4 (v1) or of the
+        Q targets (v2)."""
         obs, action = batch["observation"], batch["action"]
         reward = batch["next", "reward"].squeeze(-1)
         not_terminated = (~batch["next", "terminated"]).squeeze(-1).to(obs.dtype)
-        alpha = self.log_alpha.exp()
         next_obs = batch["next", "observation"]
         with torch.no_grad():
             if self.value is None:  # v2: y = r + gamma (min Q_tar(s', a') - alpha log pi(a'|s'))
@@ -114,23 +115,61 @@ class FusedSACLoss(LossModule):
             q_target = reward + self.gamma * not_terminated * bootstrap
         # mean squared errors on TorchRL's scale (v1 halves their sum, v2 sums them; Adam makes the
         # constant factor irrelevant)
-        loss_q = (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
-                  + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
-        caps = self.caps_temporal > 0 or self.caps_spatial > 0
-        new_action, log_prob, mean = self.sample(obs)
-        min_q = self._min_q_frozen(obs, new_action)
+        return (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
+                + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
+
+    def _v_loss(self, obs: torch.Tensor, min_q: torch.Tensor, log_prob: torch.Tensor,
+                alpha: torch.Tensor) -> torch.Tensor:
+        """Eq. 3.5 (v1 only; zero in v2)."""
         if self.value is None:
-            loss_v = torch.zeros((), device=obs.device)
-        else:
-            v_target = (min_q - alpha.detach() * log_prob).detach()  # Eq. 3.5
-            loss_v = ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
-        loss_actor = (alpha.detach() * log_prob - min_q).mean()  # Eq. 3.8
-        loss_smooth = self.smoothness(obs, next_obs, mean) if caps else torch.zeros((), device=obs.device)
+            return torch.zeros((), device=obs.device)
+        v_target = (min_q - alpha * log_prob).detach()
+        return ((self.value(obs).squeeze(-1) - v_target) ** 2).mean()
+
+    def _policy_sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One policy sample per state: its log-probability, min(Q1, Q2) at it (differentiable in
+        the action only) and the mean action of the same forward pass."""
+        new_action, log_prob, mean = self.sample(obs)
+        return log_prob, self._min_q_frozen(obs, new_action), mean
+
+    def _policy_losses(self, batch: TensorDictBase, log_prob: torch.Tensor, min_q: torch.Tensor,
+                       mean: torch.Tensor, alpha: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Eq. 3.8 (with CAPS, if on) and Eq. 3.9 at one policy sample."""
+        obs = batch["observation"]
+        caps = self.caps_temporal > 0 or self.caps_spatial > 0
+        loss_actor = (alpha * log_prob - min_q).mean()  # Eq. 3.8
+        loss_smooth = (self.smoothness(obs, batch["next", "observation"], mean) if caps
+                       else torch.zeros((), device=obs.device))
         loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()  # Eq. 3.9
-        return TensorDict({"loss_actor": loss_actor + loss_smooth, "loss_smoothness": loss_smooth.detach(),
-                           "loss_qvalue": loss_q, "loss_value": loss_v,
-                           "loss_alpha": loss_alpha, "alpha": alpha.detach(),
-                           "entropy": -log_prob.detach().mean()}, [])
+        return {"loss_actor": loss_actor + loss_smooth, "loss_smoothness": loss_smooth.detach(),
+                "loss_alpha": loss_alpha, "alpha": alpha, "entropy": -log_prob.detach().mean()}
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        """Every loss on the networks as they are (``agent.update_order=joint``); one policy sample
+        per state serves the value target and the actor loss."""
+        alpha = self.log_alpha.exp().detach()
+        loss_q = self._q_loss(batch, alpha)
+        log_prob, min_q, mean = self._policy_sample(batch["observation"])
+        losses = {"loss_qvalue": loss_q, "loss_value": self._v_loss(batch["observation"], min_q, log_prob, alpha),
+                  **self._policy_losses(batch, log_prob, min_q, mean, alpha)}
+        return TensorDict(losses, [])
+
+    def critic_losses(self, batch: TensorDictBase) -> TensorDictBase:
+        """The critics' losses alone (Eq. 3.3, and Eq. 3.5 in v1): the first step of
+        ``agent.update_order=sequential``."""
+        alpha = self.log_alpha.exp().detach()
+        losses = {"loss_qvalue": self._q_loss(batch, alpha)}
+        if self.value is not None:
+            log_prob, min_q, _ = self._policy_sample(batch["observation"])
+            losses["loss_value"] = self._v_loss(batch["observation"], min_q, log_prob, alpha)
+        return TensorDict(losses, [])
+
+    def policy_losses(self, batch: TensorDictBase) -> TensorDictBase:
+        """The actor's and alpha's losses (Eq. 3.8-3.9) on a fresh policy sample: the second step of
+        ``agent.update_order=sequential``, read on the critics after their step."""
+        alpha = self.log_alpha.exp().detach()
+        log_prob, min_q, mean = self._policy_sample(batch["observation"])
+        return TensorDict(self._policy_losses(batch, log_prob, min_q, mean, alpha), [])
 
 
 class FusedSoftUpdate:

@@ -27,7 +27,8 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt
 from safefall.checkpoint import write_json_atomic
-from safefall.learning.agent import PolicyAverage, make_loss_module, make_optimizer, make_sac_agent
+from safefall.learning.agent import (UPDATE_ORDERS, PolicyAverage, loss_phases, make_loss_module, make_optimizer,
+                                    make_sac_agent)
 from safefall.config import fall_sampler
 from safefall.reporting.evaluate import evaluate, format_table, policy_controller
 from safefall.reporting.plots import learning_curve_figure, save as save_figure
@@ -93,7 +94,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     state["wandb_id"] = logger.run_id
     window = {k: deque(v, maxlen=cfg.train.metrics_window) for k, v in state["window"].items()}
     validator = Validator(cfg) if fall and cfg.train.validate_every_steps > 0 else None
-    update = make_update(loss, optimizer, target_update, compile=bool(cfg.agent.compile))
+    update = make_update(loss, optimizer, target_update, compile=bool(cfg.agent.compile),
+                         order=str(cfg.agent.update_order))
 
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
@@ -211,24 +213,43 @@ LOSSES = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 LOGGED = (*LOSSES, "alpha", "entropy", "loss_smoothness")
 
 
-def make_update(loss, optimizer, target_update, compile: bool = False):
-    """One SAC update per call: the four losses of Eq. 3.2-3.9 in one backward pass (their
-    parameter sets are disjoint: TorchRL detaches the networks each loss only reads), one Adam
-    step, the Polyak update. With ``compile`` the loss and its backward go through
-    ``torch.compile`` (as TorchRL's sota SAC does); the optimiser stays eager (fused Adam)."""
-    def forward_backward(batch: TensorDictBase) -> TensorDictBase:
-        out = loss(batch)
-        sum(out[k] for k in LOSSES if k in out.keys()).backward()  # v2 has no loss_value
-        return out.select(*LOGGED, strict=False).detach()
+def make_update(loss, optimizer, target_update, compile: bool = False, order: str = "joint"):
+    """One SAC update per call, then the Polyak update of the targets (tau, Table 1).
 
-    step = torch.compile(forward_backward) if compile else forward_backward
+    ``order`` (``agent.update_order``):
+
+    * ``joint``: the four losses of Eq. 3.2-3.9 in one backward pass (their parameter sets are
+      disjoint: each loss detaches the networks it only reads) and one Adam step; the actor's loss
+      reads the critics as they were before this update's step.
+    * ``sequential``: the critics' losses, their step, then the actor's and alpha's losses on the
+      stepped critics and a second step (Haarnoja et al. 2018b's Algorithm 1, CleanRL's order;
+      one more policy forward per update). Adam skips the parameters without a gradient, so each
+      step moves only its own networks.
+
+    With ``compile`` the losses and their backward go through ``torch.compile`` (as TorchRL's
+    sota SAC does); the optimiser stays eager (fused Adam)."""
+    if order not in UPDATE_ORDERS:
+        raise ValueError(f"unknown agent.update_order={order!r}; valid choices: {list(UPDATE_ORDERS)}")
+    phases = [loss] if order == "joint" else list(loss_phases(loss))
+
+    def backward(part):
+        def forward_backward(batch: TensorDictBase) -> TensorDictBase:
+            out = part(batch)
+            sum(out[k] for k in LOSSES if k in out.keys()).backward()  # v2 has no loss_value
+            return out.select(*LOGGED, strict=False).detach()
+        return torch.compile(forward_backward) if compile else forward_backward
+
+    steps = [backward(part) for part in phases]
 
     def update(batch: TensorDictBase) -> dict[str, float]:
-        optimizer.zero_grad(set_to_none=True)
-        out = step(batch)
-        optimizer.step()
+        logged: dict[str, float] = {}
+        for step in steps:
+            optimizer.zero_grad(set_to_none=True)
+            out = step(batch)
+            optimizer.step()
+            logged.update({k: float(out[k]) for k in LOGGED if k in out.keys()})
         target_update.step()
-        return {k: float(out[k]) for k in LOGGED if k in out.keys()}
+        return logged
 
     return update
 
