@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tensordict import TensorDict
 
-from safefall.learning.replay import RewardRewritingWriter, make_replay_buffer, rewrite_rewards
+from safefall.learning.replay import (RewardRewritingWriter, buffer_state, load_buffer_state, make_replay_buffer,
+                                     rewrite_rewards)
 
 
 def transitions(tid, future, immediate=None, done_last=True, start=0):
@@ -81,6 +82,38 @@ def test_writer_state_survives_a_checkpoint_round_trip():
     assert len(restored) == 6
     expected = rewrite_rewards(torch.tensor([1.0, 0.0, 7.0]), torch.zeros(3), 0.5, 2)
     torch.testing.assert_close(restored[3:6]["next", "reward"].squeeze(-1), expected)
+
+
+def _saved(state) -> tuple[int, dict]:
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    size = buf.tell()
+    buf.seek(0)
+    return size, torch.load(buf, weights_only=True)
+
+
+@pytest.mark.parametrize("written", [30, 1030])  # part-filled, and wrapped round
+def test_a_checkpointed_buffer_holds_only_its_transitions_and_resumes_as_it_was(written):
+    rb = make_replay_buffer(1000, 2)
+    rb.extend(transitions(0, [float(i) for i in range(written)]))
+    size, state = _saved(buffer_state(rb))
+    full_size, _ = _saved(rb.state_dict())
+    assert size < full_size / 4 if written < 1000 else size <= full_size * 1.01
+    restored = make_replay_buffer(1000, 2)
+    load_buffer_state(restored, state)
+    for b in (rb, restored):
+        b.extend(transitions(1, [-1.0, -2.0]))
+    held = len(rb)
+    assert len(restored) == held == min(written + 2, 1000)
+    assert (restored[:held] == rb[:held]).all()
+
+
+def test_a_full_buffer_state_from_an_older_checkpoint_still_loads():
+    rb = make_replay_buffer(100, 2)
+    rb.extend(transitions(0, [1.0, 2.0, 3.0]))
+    restored = make_replay_buffer(100, 2)
+    load_buffer_state(restored, _saved(rb.state_dict())[1])
+    assert len(restored) == 3 and (restored[:3] == rb[:3]).all()
 
 
 def test_done_before_the_end_of_a_trajectory_is_an_error():

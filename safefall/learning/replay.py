@@ -16,6 +16,7 @@ once its last transition (done) has arrived. Its pending episodes are part of it
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any
 
 import torch
@@ -107,3 +108,42 @@ def make_replay_buffer(size: int, batch_size: int, writer: TensorDictRoundRobinW
         raise ValueError(f"batch size must be positive, got {batch_size}")
     return ReplayBuffer(storage=LazyTensorStorage(int(size), device=device), sampler=RandomSampler(),
                                   writer=writer or TensorDictRoundRobinWriter(), batch_size=int(batch_size))
+
+
+def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
+    """The buffer's state_dict with only the transitions it holds: a LazyTensorStorage's own state
+    carries its whole capacity (a 10^6-transition buffer 2,000 steps into a Hopper run: 117 MB of
+    zeros in every checkpoint). :func:`load_buffer_state` pads it back."""
+    state = buffer.state_dict()
+    storage = state.get("_storage", {})
+    tensors, held = storage.get("_storage"), storage.get("_len")
+    if isinstance(tensors, dict) and isinstance(held, int):
+        capacity = {k: int(v.shape[0]) for k, v in tensors.items() if isinstance(v, torch.Tensor)}
+        storage = dict(storage, _storage=_like(tensors, {k: v[:held].clone() if k in capacity else v
+                                                        for k, v in tensors.items()}), _capacity=capacity)
+        state = dict(state, _storage=storage)
+    return state
+
+
+def load_buffer_state(buffer: ReplayBuffer, state: dict[str, Any]) -> None:
+    """Restore :func:`buffer_state` (or a full state_dict, as older checkpoints hold)."""
+    storage = state.get("_storage", {})
+    capacity = storage.get("_capacity")
+    if capacity is not None:
+        padded = {}
+        for k, v in storage["_storage"].items():
+            if k in capacity and v.shape[0] < capacity[k]:
+                v = torch.cat([v, v.new_zeros((capacity[k] - v.shape[0], *v.shape[1:]))])
+            padded[k] = v
+        storage = {k: v for k, v in storage.items() if k != "_capacity"}
+        state = dict(state, _storage=dict(storage, _storage=_like(storage["_storage"], padded)))
+    buffer.load_state_dict(state)
+
+
+def _like(original: dict, entries: dict) -> OrderedDict:
+    """``entries`` in an OrderedDict that keeps ``original``'s ``_metadata``: a TensorDict's
+    state_dict stores its batch sizes there (the full capacity, also while trimmed)."""
+    out = OrderedDict(entries)
+    if hasattr(original, "_metadata"):
+        out._metadata = original._metadata
+    return out

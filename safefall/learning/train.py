@@ -37,7 +37,7 @@ from safefall.learning.factory import (fall_input_scale, gym_input_scale, make_c
                               make_gym_environment)
 from safefall.learning.logger import Logger, Progress
 from safefall.reporting.plots import evaluation_figures
-from safefall.learning.replay import RewardRewritingWriter, make_replay_buffer
+from safefall.learning.replay import RewardRewritingWriter, buffer_state, load_buffer_state, make_replay_buffer
 from safefall.simulation.reward import TERMS
 
 #: What the replay buffer keeps of a transition (plus what the writer needs to rewrite it).
@@ -321,7 +321,7 @@ def _one_line(m: dict[str, float], state: dict) -> str:
 def _snapshot(loss, optimizer, buffer, env, state, average: PolicyAverage) -> dict[str, Any]:
     return {"version": 1, "state": {k: v for k, v in state.items()}, "loss": loss.state_dict(),
             "policy_average": average.state_dict(),
-            "optimizer": optimizer.state_dict(), "replay_buffer": buffer.state_dict(),
+            "optimizer": optimizer.state_dict(), "replay_buffer": buffer_state(buffer),
             "rng": {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]),
                     "python_version": random.getstate()[0], "python_gauss": random.getstate()[2],
                     "env": _env_rng_state(env)}}
@@ -338,7 +338,7 @@ def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
         raise ckpt.CheckpointError(f"unsupported checkpoint version {saved.get('version')!r}")
     loss.load_state_dict(saved["loss"])
     optimizer.load_state_dict(saved["optimizer"])
-    buffer.load_state_dict(saved["replay_buffer"])
+    load_buffer_state(buffer, saved["replay_buffer"])
     state.update(saved["state"])
     rng = saved["rng"]
     torch.set_rng_state(rng["torch"])
