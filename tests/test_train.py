@@ -137,6 +137,18 @@ def test_the_fused_loss_trains_checkpoints_and_resumes(make_cfg, tmp_path):
     assert "q2.mlp.0.weight" in load(run / "checkpoints" / "last.pt")["loss"]
 
 
+@pytest.mark.parametrize("loss", ["fused", "torchrl"])
+def test_the_sequential_update_order_steps_every_network_once_per_update(make_cfg, tmp_path, loss):
+    """agent.update_order=sequential: two Adam steps per update, each moving only its own networks."""
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "agent.version=v2", "agent.update_order=sequential",
+                                    "train.steps=150", "train.evaluate_at_end=false")), run)
+    saved = load(run / "checkpoints" / "last.pt")
+    steps = {float(s["step"]) for s in saved["optimizer"]["state"].values()}
+    assert steps == {float(results["train"]["updates"])} and results["train"]["updates"] > 0
+
+
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()
