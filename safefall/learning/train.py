@@ -223,8 +223,8 @@ def make_update(loss, optimizer, target_update, compile: bool = False, order: st
       reads the critics as they were before this update's step.
     * ``sequential``: the critics' losses, their step, then the actor's and alpha's losses on the
       stepped critics and a second step (Haarnoja et al. 2018b's Algorithm 1, CleanRL's order;
-      one more policy forward per update). Adam skips the parameters without a gradient, so each
-      step moves only its own networks.
+      the same forward passes, except the fused v1 loss's extra policy sample for V). Adam
+      skips the parameters without a gradient, so each step moves only its own networks.
 
     With ``compile`` the losses and their backward go through ``torch.compile`` (as TorchRL's
     sota SAC does); the optimiser stays eager (fused Adam)."""
