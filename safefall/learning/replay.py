@@ -119,6 +119,7 @@ def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
     tensors, held = storage.get("_storage"), storage.get("_len")
     if isinstance(tensors, dict) and isinstance(held, int):
         capacity = {k: int(v.shape[0]) for k, v in tensors.items() if isinstance(v, torch.Tensor)}
+        # clone: torch.save writes a slice's whole underlying storage
         storage = dict(storage, _storage=_like(tensors, {k: v[:held].clone() if k in capacity else v
                                                         for k, v in tensors.items()}), _capacity=capacity)
         state = dict(state, _storage=storage)
