@@ -44,7 +44,7 @@ def _pair(joint: bool, **agent):
     actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, target_update = make_loss_module(actor, q, v, cfg, ACT, -1.0)
     ref = _reference_module().ReferenceSAC(OBS, ACT, -torch.ones(ACT).numpy(), torch.ones(ACT).numpy(),
-                                           alpha_init=float(loss.log_alpha.detach().exp()), joint=joint, width=32)
+                                           joint=joint, width=32)
     _copy_mlp(loss.actor_network_params, None, ref.actor, ("module", "0", "module", "0"))
     for i in range(2):
         _copy_mlp(loss.qvalue_network_params, i, ref.q[i], ("module", "mlp"))
@@ -69,8 +69,8 @@ def _batch(terminated: torch.Tensor) -> TensorDict:
 
 
 def _reference_gradients(ref, batch) -> None:
-    """One reference update in its joint form (every loss on the weights before the step, as
-    safefall steps): afterwards each weight's ``.grad`` holds the gradient it stepped along."""
+    """One reference update, in the order it was built with (``joint`` or critics first):
+    afterwards each weight's ``.grad`` holds the gradient it stepped along."""
     ref.update(batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
                batch["next", "observation"], batch["next", "terminated"].squeeze(-1).float())
 
