@@ -43,7 +43,7 @@ class ReferenceSAC:
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, alpha_init: float = 1.0,
                  joint: bool = False, width: int = 256):
         """``alpha_init`` and ``joint`` (one step for all three losses, the actor's on the Q-nets
-        before their step, as safefall's ``train.make_update`` does) make the reference like safefall
+        before their step, as safefall's default ``agent.update_order=joint`` does) make the reference like safefall
         in one respect at a time, to measure what each difference costs."""
         self.joint = joint
         self.actor = mlp(obs_dim, 2 * act_dim, width)
@@ -171,7 +171,7 @@ def main() -> None:
     parser.add_argument("--reference-alpha-init", type=float, default=1.0,
                         help="the reference's initial alpha (1/|A| is the thesis's per-actuator start, agent.alpha_scale=per_actuator)")
     parser.add_argument("--reference-joint", action="store_true",
-                        help="the reference steps all three losses at once, as safefall does")
+                        help="the reference steps all three losses at once, as safefall's default agent.update_order=joint does")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"{'task':24s} {'steps':>7s} {'reference':>10s} {'safefall':>9s} {'ratio':>6s} "

@@ -128,17 +128,18 @@ def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
 
 def load_buffer_state(buffer: ReplayBuffer, state: dict[str, Any]) -> None:
     """Restore :func:`buffer_state` (or a full state_dict, as older checkpoints hold)."""
-    storage = state.get("_storage", {})
-    capacity = storage.get("_capacity")
+    storage = dict(state.get("_storage", {}))
+    capacity = storage.pop("_capacity", None)
     if capacity is not None:
-        padded = {}
-        for k, v in storage["_storage"].items():
-            if k in capacity and v.shape[0] < capacity[k]:
-                v = torch.cat([v, v.new_zeros((capacity[k] - v.shape[0], *v.shape[1:]))])
-            padded[k] = v
-        storage = {k: v for k, v in storage.items() if k != "_capacity"}
-        state = dict(state, _storage=dict(storage, _storage=_like(storage["_storage"], padded)))
+        held = storage["_storage"]
+        storage["_storage"] = _like(held, {k: _pad(v, capacity[k]) if k in capacity else v for k, v in held.items()})
+        state = dict(state, _storage=storage)
     buffer.load_state_dict(state)
+
+
+def _pad(rows: torch.Tensor, capacity: int) -> torch.Tensor:
+    """``rows`` followed by zeros up to ``capacity`` rows."""
+    return torch.cat([rows, rows.new_zeros((capacity - rows.shape[0], *rows.shape[1:]))])
 
 
 def _like(original: dict, entries: dict) -> OrderedDict:
