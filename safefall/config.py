@@ -101,6 +101,7 @@ class AgentConfig:
     rewrite: bool = True  # Eq. 4.1 reward rewriting (fall env only)
     rewrite_lambda: float = 0.98  # reward modification discount lambda
     rewrite_horizon: int = 20  # reward modification time horizon T
+    n_step: int = 1  # not in the thesis: n-step TD targets, sum_{k<n} gamma^k r_{t+k} + gamma^n bootstrap, built per finished episode after Eq. 4.1 (1 = the thesis's one-step targets)
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     normalise_inputs: bool = False  # not in the thesis: every network divides its inputs by their max |value| (the probe's), so Adam steps all first-layer weights alike
     loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
@@ -278,6 +279,7 @@ def validate(cfg: Any) -> None:
     if not 0 <= a.rewrite_lambda <= 1:
         raise ConfigError(f"agent.rewrite_lambda={a.rewrite_lambda!r} must be in [0, 1]")
     positive("agent.rewrite_horizon", a.rewrite_horizon, strict=False)
+    positive("agent.n_step", a.n_step)
     if not 0 <= a.policy_average_tau <= 1:
         raise ConfigError(f"agent.policy_average_tau={a.policy_average_tau!r} must be in [0, 1] (0 = off)")
     for key in ("caps_temporal", "caps_spatial", "caps_sigma"):

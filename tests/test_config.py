@@ -36,6 +36,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
     ("device=tpu", "device"),
     ("agent.update_order=together", "agent.update_order"),
+    ("agent.n_step=0", "agent.n_step"),
 ])
 def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):

@@ -195,3 +195,31 @@ def test_caps_with_torchrls_loss_is_rejected(make_cfg):
     from safefall.config import ConfigError, validate
     with pytest.raises(ConfigError, match="agent.loss=fused"):
         validate(make_cfg("agent.caps_temporal=0.1"))
+
+
+@pytest.mark.parametrize("kind", ["torchrl", "fused"])
+@pytest.mark.parametrize("version", ["v1", "v2"])
+def test_an_n_step_transition_discounts_its_bootstrap_by_gamma_to_the_n(kind, version):
+    """agent.n_step: a stored ``steps_to_next_obs`` of 3 at gamma 0.9 gives the critics the target
+    that gamma 0.9^3 gives a one-step transition, in both loss paths (TorchRL's TD0 estimator reads
+    the key; the fused loss raises gamma to it)."""
+    torch.manual_seed(0)
+    n = 64
+    cfg = OmegaConf.structured(AgentConfig(hidden_units=16, batch_size=n, loss=kind, version=version, gamma=0.9))
+    actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.rand(OBS) + 0.5, cfg)
+    loss, _ = make_loss_module(actor, q, v, cfg, ACT, 0.0)
+    batch = _batch(n)
+    batch.set(("next", "done"), torch.zeros(n, 1, dtype=torch.bool))
+
+    def q_loss(td, gamma):
+        if kind == "fused":
+            loss.gamma = gamma
+        else:
+            loss.make_value_estimator(gamma=gamma)
+        torch.manual_seed(1)
+        with torch.no_grad():
+            return float(loss(td)["loss_qvalue"])
+
+    three_steps = q_loss(batch.clone().set("steps_to_next_obs", torch.full((n, 1), 3.0)), 0.9)
+    assert three_steps == pytest.approx(q_loss(batch.clone(), 0.9 ** 3), rel=1e-5)
+    assert three_steps != pytest.approx(q_loss(batch.clone(), 0.9), rel=1e-3)  # the key changed the target

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tensordict import TensorDict
 
-from safefall.learning.replay import (RewardRewritingWriter, buffer_state, load_buffer_state, make_replay_buffer,
-                                     rewrite_rewards)
+from safefall.learning.replay import (STEPS_KEY, RewardRewritingWriter, buffer_state, load_buffer_state,
+                                     make_replay_buffer, n_step_transitions, rewrite_rewards)
 
 
 def transitions(tid, future, immediate=None, done_last=True, start=0):
@@ -166,3 +166,61 @@ def test_bad_buffer_and_writer_settings_are_rejected():
         RewardRewritingWriter(lam=1.5)
     with pytest.raises(ValueError, match="horizon"):
         RewardRewritingWriter(horizon=-1)
+
+
+def _episode(rewards, terminated_last=True):
+    n = len(rewards)
+    end = torch.zeros(n, 1, dtype=torch.bool)
+    end[-1] = True
+    return TensorDict({
+        ("collector", "traj_ids"): torch.zeros(n, dtype=torch.long),
+        "observation": torch.arange(n, dtype=torch.float32).unsqueeze(-1),
+        ("next", "observation"): torch.arange(1, n + 1, dtype=torch.float32).unsqueeze(-1),
+        ("next", "reward"): torch.tensor(rewards, dtype=torch.float32).unsqueeze(-1),
+        ("next", "done"): end.clone(),
+        ("next", "terminated"): end.clone() if terminated_last else torch.zeros(n, 1, dtype=torch.bool),
+    }, [n])
+
+
+def test_n_step_transitions_match_a_hand_computation():
+    # gamma 0.5, n 3: r_t + 0.5 r_t+1 + 0.25 r_t+2, stopping at the episode's last step
+    out = n_step_transitions(_episode([1.0, 2.0, 3.0, 4.0]), 3, 0.5)
+    torch.testing.assert_close(out["next", "reward"].squeeze(-1), torch.tensor([2.75, 4.5, 5.0, 4.0]))
+    torch.testing.assert_close(out["next", "observation"].squeeze(-1), torch.tensor([3.0, 4.0, 4.0, 4.0]))
+    torch.testing.assert_close(out[STEPS_KEY].squeeze(-1), torch.tensor([3.0, 3.0, 2.0, 1.0]))
+    assert out["next", "terminated"].squeeze(-1).tolist() == [False, True, True, True]
+    torch.testing.assert_close(out["observation"], _episode([0.0] * 4)["observation"])  # the states stay
+
+
+def test_a_truncated_episode_keeps_bootstrapping_from_its_last_state():
+    out = n_step_transitions(_episode([1.0, 1.0, 1.0], terminated_last=False), 2, 0.9)
+    assert not out["next", "terminated"].any()
+    assert out["next", "done"].squeeze(-1).tolist() == [False, True, True]
+    torch.testing.assert_close(out[STEPS_KEY].squeeze(-1), torch.tensor([2.0, 2.0, 1.0]))
+
+
+def test_one_step_leaves_the_episode_unchanged():
+    episode = _episode([1.0, 2.0])
+    assert n_step_transitions(episode, 1, 0.99) is episode
+
+
+def test_the_writer_makes_n_step_transitions_of_the_rewritten_rewards():
+    lam, horizon, gamma = 0.5, 2, 0.9
+    future, immediate = [1.0, 0.0, 0.0, 0.0, 4.0], [-0.1, -0.1, 0.0, 0.0, 0.0]
+    rb = make_replay_buffer(100, 2, RewardRewritingWriter(lam, horizon, n_step=3, gamma=gamma))
+    rb.extend(transitions(0, future, immediate))
+    rewritten = rewrite_rewards(torch.tensor(future), torch.tensor(immediate), lam, horizon)
+    expected = torch.stack([sum(gamma ** k * rewritten[t + k] for k in range(min(3, 5 - t))) for t in range(5)])
+    torch.testing.assert_close(rb[:]["next", "reward"].squeeze(-1), expected)
+    torch.testing.assert_close(rb[:][STEPS_KEY].squeeze(-1), torch.tensor([3.0, 3.0, 3.0, 2.0, 1.0]))
+
+
+def test_the_writer_without_rewriting_only_makes_n_step_transitions():
+    rb = make_replay_buffer(100, 2, RewardRewritingWriter(n_step=2, gamma=0.5, rewrite=False))
+    rb.extend(_episode([1.0, 2.0, 3.0]))
+    torch.testing.assert_close(rb[:]["next", "reward"].squeeze(-1), torch.tensor([2.0, 3.5, 3.0]))
+
+
+def test_n_step_below_one_is_rejected():
+    with pytest.raises(ValueError, match="n_step"):
+        RewardRewritingWriter(n_step=0)

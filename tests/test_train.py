@@ -149,6 +149,18 @@ def test_the_sequential_update_order_steps_every_network_once_per_update(make_cf
     assert steps == {float(results["train"]["updates"])} and results["train"]["updates"] > 0
 
 
+@pytest.mark.parametrize("rewrite", ["true", "false"])
+def test_n_step_returns_reach_the_replay_buffer_with_and_without_rewriting(make_cfg, tmp_path, keep_built, rewrite):
+    """agent.n_step=3: every stored transition looks 3 steps ahead (fewer at an episode's end)."""
+    built = keep_built("make_replay_buffer")
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "agent.loss=fused", "agent.n_step=3", f"agent.rewrite={rewrite}",
+                          "train.steps=150", "train.evaluate_at_end=false")), run)
+    steps = built["make_replay_buffer"][:]["steps_to_next_obs"].squeeze(-1)
+    assert set(steps.unique().tolist()) == {1.0, 2.0, 3.0} and (steps == 3).float().mean() > 0.8
+
+
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()

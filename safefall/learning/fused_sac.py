@@ -38,6 +38,8 @@ from torch.func import functional_call
 from torch.nn import functional as F
 from torchrl.objectives import LossModule
 
+from safefall.learning.replay import STEPS_KEY
+
 
 class FusedSACLoss(LossModule):
     """Actor, two Q-nets and, in v1, V and its Polyak target (in v2, ``value_net=None``, the
@@ -112,7 +114,9 @@ class FusedSACLoss(LossModule):
                 bootstrap = next_q.squeeze(-1) - alpha * next_log_prob
             else:  # Eq. 3.4: bootstrap on the Polyak-averaged state value
                 bootstrap = self.value_target(next_obs).squeeze(-1)
-            q_target = reward + self.gamma * not_terminated * bootstrap
+            steps = batch.get(STEPS_KEY, None)  # n-step transitions (agent.n_step): gamma ** n
+            gamma = self.gamma if steps is None else self.gamma ** steps.squeeze(-1)
+            q_target = reward + gamma * not_terminated * bootstrap
         # mean squared errors on TorchRL's scale (v1 halves their sum, v2 sums them; Adam makes the
         # constant factor irrelevant)
         return (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()

@@ -12,6 +12,11 @@ full sum of the weights, so the rewritten reward keeps the scale of the original
 flat batches in which several parallel falls are interleaved and an episode may span batches: it
 groups transitions by trajectory id, holds unfinished episodes back and writes an episode only
 once its last transition (done) has arrived. Its pending episodes are part of its state_dict.
+
+The same writer can also turn each finished episode into n-step transitions (``agent.n_step``, not
+in the thesis): the reward becomes sum_{k<n} gamma^k r_{t+k} of the (rewritten) rewards, the next
+state the one n steps on, and ``steps_to_next_obs`` the n (fewer near the episode's end) that
+TorchRL's value estimators and the fused loss raise gamma to when they bootstrap.
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ from torchrl.data import LazyTensorStorage, RandomSampler, ReplayBuffer
 from torchrl.data.replay_buffers.writers import TensorDictRoundRobinWriter
 
 TRAJ_KEY = ("collector", "traj_ids")
+#: Steps between a stored transition's state and its next state (n-step returns); TorchRL's value
+#: estimators discount the bootstrap by gamma ** this when the key is present.
+STEPS_KEY = "steps_to_next_obs"
 
 
 def rewrite_rewards(future: torch.Tensor, immediate: torch.Tensor, lam: float, horizon: int) -> torch.Tensor:
@@ -37,18 +45,49 @@ def rewrite_rewards(future: torch.Tensor, immediate: torch.Tensor, lam: float, h
     return (immediate.reshape(-1) + windows @ weights / weights.sum()).reshape(shape)
 
 
-class RewardRewritingWriter(TensorDictRoundRobinWriter):
-    """Round-robin writer that rewrites rewards per finished episode before storing them (Eq. 4.1)."""
+def n_step_transitions(episode: TensorDictBase, n: int, gamma: float,
+                       reward_key=("next", "reward")) -> TensorDictBase:
+    """One whole episode as n-step transitions: for each t, the reward sum_{k<m} gamma^k r_{t+k},
+    the ``next`` entries (state, done, terminated) of step t + m - 1 and ``steps_to_next_obs`` m,
+    with m = min(n, L - t). Near the end the sum stops at the episode's last step, whose flags say
+    whether the target bootstraps (truncated) or not (terminated). n = 1 returns the episode as it is."""
+    if n < 1:
+        raise ValueError(f"n-step returns need n >= 1, got {n}")
+    if n == 1:
+        return episode
+    length = episode.shape[0]
+    t = torch.arange(length)
+    last = (t + n - 1).clamp(max=length - 1)
+    reward = episode.get(reward_key)
+    r = reward.reshape(-1)
+    weights = float(gamma) ** torch.arange(n, dtype=r.dtype)
+    windows = torch.cat([r, r.new_zeros(n - 1)]).unfold(0, n, 1)  # [L, n]: r_t ... r_{t+n-1}, zero past the end
+    out = episode.clone(recurse=False)
+    out.set("next", episode.get("next")[last])
+    out.set(reward_key, (windows @ weights).reshape(reward.shape))
+    out.set(STEPS_KEY, (last - t + 1).to(r.dtype).reshape(reward.shape))
+    return out
 
-    def __init__(self, lam: float = 0.98, horizon: int = 20, *, traj_key=TRAJ_KEY,
+
+class RewardRewritingWriter(TensorDictRoundRobinWriter):
+    """Round-robin writer that rewrites rewards per finished episode before storing them (Eq. 4.1),
+    and makes n-step transitions of them when ``n_step`` > 1 (``rewrite=False``: only that)."""
+
+    def __init__(self, lam: float = 0.98, horizon: int = 20, *, n_step: int = 1, gamma: float = 0.99,
+                 rewrite: bool = True, traj_key=TRAJ_KEY,
                  future_key=("next", "reward_future"), immediate_key=("next", "reward_immediate"),
                  reward_key=("next", "reward"), done_key=("next", "done")):
         if not 0.0 <= lam <= 1.0:
             raise ValueError(f"lambda must be in [0, 1], got {lam}")
         if horizon < 0:
             raise ValueError(f"the rewriting horizon T must be >= 0, got {horizon}")
+        if int(n_step) < 1:
+            raise ValueError(f"n_step must be >= 1 (1 = one-step targets, as the thesis), got {n_step}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         super().__init__()
         self.lam, self.horizon = float(lam), int(horizon)
+        self.n_step, self.gamma, self.rewrite = int(n_step), float(gamma), bool(rewrite)
         self.traj_key, self.future_key, self.immediate_key = traj_key, future_key, immediate_key
         self.reward_key, self.done_key = reward_key, done_key
         self._pending: dict[int, list[TensorDictBase]] = {}
@@ -81,9 +120,11 @@ class RewardRewritingWriter(TensorDictRoundRobinWriter):
         if episode.get(self.done_key)[:-1].any():
             raise ValueError(f"trajectory {tid} has a done flag before its last transition; "
                              "trajectory ids must change at every episode boundary")
-        reward = rewrite_rewards(episode.get(self.future_key), episode.get(self.immediate_key), self.lam, self.horizon)
-        episode.set(self.reward_key, reward.to(episode.get(self.reward_key).dtype))
-        return episode
+        if self.rewrite:
+            reward = rewrite_rewards(episode.get(self.future_key), episode.get(self.immediate_key), self.lam,
+                                     self.horizon)
+            episode.set(self.reward_key, reward.to(episode.get(self.reward_key).dtype))
+        return n_step_transitions(episode, self.n_step, self.gamma, self.reward_key)
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()

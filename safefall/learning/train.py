@@ -43,7 +43,8 @@ from safefall.simulation.reward import TERMS
 #: What the replay buffer keeps of a transition (plus what the writer needs to rewrite it).
 STORED_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
                ("next", "terminated"))
-REWRITE_KEYS = (("collector", "traj_ids"), ("next", "reward_future"), ("next", "reward_immediate"))
+EPISODE_KEYS = (("collector", "traj_ids"),)  # what the writer groups episodes by (rewriting or n-step)
+REWRITE_KEYS = (("next", "reward_future"), ("next", "reward_immediate"))
 
 
 def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
@@ -68,10 +69,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                             input_scale)
     optimizer = make_optimizer(loss, cfg.agent)
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
-    writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon)
-              if fall and cfg.agent.rewrite else None)
+    rewrite, n_step = fall and bool(cfg.agent.rewrite), int(cfg.agent.get("n_step", 1))
+    writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
+                                    gamma=float(cfg.agent.gamma), rewrite=rewrite)
+              if rewrite or n_step > 1 else None)
     buffer = make_replay_buffer(cfg.agent.buffer_size, cfg.agent.batch_size, writer)
-    keep = STORED_KEYS + (REWRITE_KEYS if writer is not None else ())
+    keep = STORED_KEYS + (EPISODE_KEYS if writer is not None else ()) + (REWRITE_KEYS if rewrite else ())
 
     # ---- state: fresh or resumed -------------------------------------------------------------
     state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
