@@ -287,6 +287,9 @@ def validate(cfg: Any) -> None:
     if (a.caps_temporal > 0 or a.caps_spatial > 0) and a.loss != "fused":
         raise ConfigError(f"agent.caps_temporal / agent.caps_spatial need agent.loss=fused (got agent.loss={a.loss!r}): "
                           "TorchRL's SACLoss has no smoothness term")
+    if a.caps_temporal > 0 and a.n_step > 1:
+        raise ConfigError(f"agent.caps_temporal needs agent.n_step=1 (got agent.n_step={a.n_step}): with n-step "
+                          "transitions the stored next state lies n control steps on, not one")
     if a.batch_size % 2:
         raise ConfigError(f"agent.batch_size={a.batch_size} must be even (each of the two Q-nets trains on half)")
     if a.batch_size > a.buffer_size:

@@ -71,3 +71,10 @@ def test_an_older_run_config_loads_with_todays_defaults_for_new_keys(make_cfg, t
     assert cfg.train.validation_hz is None and cfg.env.falls.arms_back_fraction == 0.0
     assert cfg.agent.hidden_units == 64
     validate(cfg)
+
+
+def test_caps_temporal_smoothness_with_n_step_transitions_is_rejected(make_cfg):
+    """CAPS's temporal term reads the stored next state as one control step on; n-step moves it."""
+    with pytest.raises(ConfigError, match=r"agent\.n_step"):
+        validate(make_cfg("agent.n_step=3", "agent.loss=fused", "agent.caps_temporal=0.5"))
+    validate(make_cfg("agent.n_step=3", "agent.loss=fused", "agent.caps_spatial=0.5"))
