@@ -112,9 +112,19 @@ def test_resuming_with_another_policy_averaging_is_a_clear_error(make_cfg, tmp_p
     run = tmp_path / "run"
     run.mkdir()
     train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=150")), run)
-    with pytest.raises(CheckpointError, match="without a policy average"):
+    with pytest.raises(CheckpointError, match=r"agent\.policy_average_tau"):
         train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "resume=true",
                               "agent.policy_average_tau=0.01")), run)
+
+
+def test_resuming_with_another_learner_setting_is_a_clear_error_naming_it(make_cfg, tmp_path):
+    """The checkpoint fixes the optimiser's rates: a changed agent.lr would do nothing, so it is refused."""
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=150", "train.evaluate_at_end=false")), run)
+    with pytest.raises(CheckpointError, match=r"agent\.lr=0\.001 \(the run's: 0\.0001\)"):
+        train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "resume=true", "agent.lr=1e-3")), run)
+    assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == 150  # nothing computed was lost
 
 
 def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_path):

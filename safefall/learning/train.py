@@ -82,6 +82,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
              "best_actor": None}
     last = run_dir / "checkpoints" / "last.pt"
     if cfg.resume:
+        check_resume_config(run_dir / "config.yaml", cfg)
         saved = ckpt.load(last)
         _restore(saved, loss, optimizer, buffer, env, state)
         try:
@@ -334,6 +335,42 @@ def _env_rng_state(env) -> Any:
     base = getattr(env, "base_env", env)
     rng = getattr(base, "rng", None)
     return rng.bit_generator.state if isinstance(rng, np.random.Generator) else None
+
+
+#: What a resumed run may change: how long it goes on and how it reports. Everything else in
+#: these sections is fixed by the checkpoint (the optimiser's learning rates, the loss's gamma,
+#: the buffer, the RNG streams), so an override there would silently do nothing.
+RESUME_FIXED_SECTIONS = ("agent", "env", "direction", "train", "seed")
+RESUME_MAY_CHANGE = ("train.steps", "train.time_limit_min", "train.progress", "train.log_every_steps",
+                     "train.checkpoint_every_steps", "train.evaluate_at_end", "train.eval_episodes",
+                     "train.probe_cache_dir")
+
+
+def check_resume_config(saved_path: Path, cfg: Any) -> None:
+    """Refuse to resume with a learner, task or seed other than the run's own (its ``config.yaml``):
+    the checkpoint would override them without a word. Keys the saved file lacks (added since) pass."""
+    if not saved_path.is_file():
+        return
+    saved = _flat_config(OmegaConf.to_container(OmegaConf.load(saved_path), resolve=True))
+    given = _flat_config(OmegaConf.to_container(cfg, resolve=True))
+    changed = sorted(k for k in given.keys() & saved.keys()
+                     if k.split(".")[0] in RESUME_FIXED_SECTIONS and k not in RESUME_MAY_CHANGE
+                     and given[k] != saved[k])
+    if changed:
+        listed = ", ".join(f"{k}={given[k]!r} (the run's: {saved[k]!r})" for k in changed[:6])
+        raise ckpt.CheckpointError(
+            f"resume=true continues {saved_path.parent} as it was trained, but this command changes {listed}"
+            f"{' and more' if len(changed) > 6 else ''}. Resume with the run's values, or train a new run in "
+            f"another hydra.run.dir. A resumed run may change only: {', '.join(RESUME_MAY_CHANGE)}")
+
+
+def _flat_config(tree: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        out.update(_flat_config(value, f"{prefix}{key}" if not prefix else f"{prefix}.{key}"))
+    return out
 
 
 def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
