@@ -361,7 +361,8 @@ def check_resume_config(saved_path: Path, cfg: Any) -> None:
         raise ckpt.CheckpointError(
             f"resume=true continues {saved_path.parent} as it was trained, but this command changes {listed}"
             f"{' and more' if len(changed) > 6 else ''}. Resume with the run's values, or train a new run in "
-            f"another hydra.run.dir. A resumed run may change only: {', '.join(RESUME_MAY_CHANGE)}")
+            f"another hydra.run.dir. Of {', '.join(RESUME_FIXED_SECTIONS)}, a resumed run may change only "
+            f"{', '.join(RESUME_MAY_CHANGE)}")
 
 
 def _flat_config(tree: Any, prefix: str = "") -> dict[str, Any]:
@@ -369,7 +370,7 @@ def _flat_config(tree: Any, prefix: str = "") -> dict[str, Any]:
         return {prefix: tree}
     out: dict[str, Any] = {}
     for key, value in tree.items():
-        out.update(_flat_config(value, f"{prefix}{key}" if not prefix else f"{prefix}.{key}"))
+        out.update(_flat_config(value, f"{prefix}.{key}" if prefix else str(key)))
     return out
 
 
