@@ -35,14 +35,17 @@ TRAJ_KEY = ("collector", "traj_ids")
 STEPS_KEY = "steps_to_next_obs"
 
 
+def _discounted_windows(x: torch.Tensor, decay: float, width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """sum_{k<width} decay^k x_{t+k} for every t of a 1-D episode, zero past its end; and the weights."""
+    weights = float(decay) ** torch.arange(width, dtype=x.dtype, device=x.device)
+    windows = torch.cat([x, x.new_zeros(width - 1)]).unfold(0, width, 1)  # [L, width]: x_t ... x_{t+width-1}
+    return windows @ weights, weights
+
+
 def rewrite_rewards(future: torch.Tensor, immediate: torch.Tensor, lam: float, horizon: int) -> torch.Tensor:
     """Eq. 4.1 over one episode; ``future`` and ``immediate`` have shape [L] or [L, 1]."""
-    shape = future.shape
-    f = future.reshape(-1)
-    weights = lam ** torch.arange(horizon + 1, dtype=f.dtype, device=f.device)
-    padded = torch.cat([f, f.new_zeros(horizon)])
-    windows = padded.unfold(0, horizon + 1, 1)  # [L, T + 1]: f_t ... f_{t+T}
-    return (immediate.reshape(-1) + windows @ weights / weights.sum()).reshape(shape)
+    summed, weights = _discounted_windows(future.reshape(-1), lam, horizon + 1)
+    return (immediate.reshape(-1) + summed / weights.sum()).reshape(future.shape)
 
 
 def n_step_transitions(episode: TensorDictBase, n: int, gamma: float,
@@ -59,13 +62,10 @@ def n_step_transitions(episode: TensorDictBase, n: int, gamma: float,
     t = torch.arange(length)
     last = (t + n - 1).clamp(max=length - 1)
     reward = episode.get(reward_key)
-    r = reward.reshape(-1)
-    weights = float(gamma) ** torch.arange(n, dtype=r.dtype)
-    windows = torch.cat([r, r.new_zeros(n - 1)]).unfold(0, n, 1)  # [L, n]: r_t ... r_{t+n-1}, zero past the end
     out = episode.clone(recurse=False)
     out.set("next", episode.get("next")[last])
-    out.set(reward_key, (windows @ weights).reshape(reward.shape))
-    out.set(STEPS_KEY, (last - t + 1).to(r.dtype).reshape(reward.shape))
+    out.set(reward_key, _discounted_windows(reward.reshape(-1), gamma, n)[0].reshape(reward.shape))
+    out.set(STEPS_KEY, (last - t + 1).to(reward.dtype).reshape(reward.shape))
     return out
 
 
