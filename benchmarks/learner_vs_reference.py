@@ -1,7 +1,7 @@
 """safefall's SAC against a textbook SAC in plain PyTorch: same tasks, same machine, one run.
 
     python benchmarks/learner_vs_reference.py [--tasks InvertedPendulum-v5:10000 Hopper-v5:100000]
-                                             [--seed 0] [--threads 1]
+                                             [--seed 0] [--threads 1] [--parallel]
 
 "reference" is SAC v2 (Haarnoja et al. 2018b) as CleanRL's recipe has it, written here on plain
 tensors: actor and twin Q-nets of 2 x 256 ReLU, Adam at 3e-4 (actor, alpha) and 1e-3 (Q-nets),
@@ -10,6 +10,10 @@ batch 256, gamma 0.99, Polyak targets at tau 0.005, entropy target -|A| with alp
 ``python run.py env=gym env.id=TASK train.steps=N`` with its defaults, run as a user runs it
 (a subprocess, its own results.json). Each prints the mean return of its policy's mean action
 over 10 episodes and its wall-clock; the ratio is safefall's over the reference's.
+
+``--parallel`` runs the two sides of each task at once, each on its own core (a 2-core machine
+then fits the Hopper row in about 55 minutes instead of 90); each side's wall-clock is then read
+with the other side's job on the second core, the same load for both.
 """
 
 from __future__ import annotations
@@ -145,17 +149,21 @@ def run_reference(task: str, steps: int, seed: int, random_steps: int = 1000, ba
     return float(np.mean(returns)), wall
 
 
-def run_safefall(task: str, steps: int, seed: int, threads: int, extra: list[str]) -> tuple[float, float]:
-    """``python run.py env=gym env.id=TASK train.steps=N`` as a user runs it; (mean-action return, wall-clock s)."""
-    with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
-        proc = subprocess.run([sys.executable, "run.py", "env=gym", f"env.id={task}", f"train.steps={steps}",
-                               f"seed={seed}", f"threads={threads}", "wandb.mode=disabled", "train.progress=false",
-                               f"hydra.run.dir={out}", *extra], cwd=ROOT, capture_output=True, text=True)
-        wall = time.perf_counter() - start
-        if proc.returncode != 0:
-            raise SystemExit(f"safefall run failed:\n{proc.stderr[-3000:]}")
-        results = json.loads((Path(out) / "results.json").read_text())
+def start_safefall(task: str, steps: int, seed: int, threads: int, extra: list[str], out: str) -> subprocess.Popen:
+    """Start ``python run.py env=gym env.id=TASK train.steps=N`` as a user runs it, writing to ``out``."""
+    return subprocess.Popen([sys.executable, "run.py", "env=gym", f"env.id={task}", f"train.steps={steps}",
+                             f"seed={seed}", f"threads={threads}", "wandb.mode=disabled", "train.progress=false",
+                             f"hydra.run.dir={out}", *extra], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def finish_safefall(proc: subprocess.Popen, out: str, start: float) -> tuple[float, float]:
+    """Wait for a run of :func:`start_safefall`; (mean-action return, wall-clock s since ``start``)."""
+    _, stderr = proc.communicate()
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise SystemExit(f"safefall run failed (exit {proc.returncode}):\n{stderr[-3000:]}")
+    results = json.loads((Path(out) / "results.json").read_text())
     return float(results["eval_return"]), wall
 
 
@@ -172,6 +180,8 @@ def main() -> None:
                         help="the reference's initial alpha (1/|A| is the thesis's per-actuator start, agent.alpha_scale=per_actuator)")
     parser.add_argument("--reference-joint", action="store_true",
                         help="the reference steps all three losses at once, as safefall's default agent.update_order=joint does")
+    parser.add_argument("--parallel", action="store_true",
+                        help="run the two sides of each task at once, one core each (about 55 min for Hopper on 2 cores)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"{'task':24s} {'steps':>7s} {'reference':>10s} {'safefall':>9s} {'ratio':>6s} "
@@ -179,13 +189,23 @@ def main() -> None:
     for item in args.tasks:
         task, steps = item.split(":")
         nan = (float("nan"), float("nan"))
-        ref, ref_s = (run_reference(task, int(steps), args.seed, alpha_init=args.reference_alpha_init,
-                                    joint=args.reference_joint) if args.only != "safefall" else nan)
-        ours, ours_s = (run_safefall(task, int(steps), args.seed, args.threads, args.safefall_args)
-                        if args.only != "reference" else nan)
+        run_ref = lambda: (run_reference(task, int(steps), args.seed, alpha_init=args.reference_alpha_init,  # noqa: E731
+                                         joint=args.reference_joint) if args.only != "safefall" else nan)
+        with tempfile.TemporaryDirectory() as out:
+            if args.only == "reference":
+                (ref, ref_s), (ours, ours_s) = run_ref(), nan
+            elif args.parallel:  # both at once, one core each
+                start = time.perf_counter()
+                proc = start_safefall(task, int(steps), args.seed, args.threads, args.safefall_args, out)
+                ref, ref_s = run_ref()
+                ours, ours_s = finish_safefall(proc, out, start)
+            else:  # one after the other
+                ref, ref_s = run_ref()
+                start = time.perf_counter()
+                proc = start_safefall(task, int(steps), args.seed, args.threads, args.safefall_args, out)
+                ours, ours_s = finish_safefall(proc, out, start)
         ratio = ours / ref if ref else float("nan")  # nan where a side was not run
         print(f"{task:24s} {int(steps):7d} {ref:10.1f} {ours:9.1f} {ratio:6.2f} {ref_s:7.0f} {ours_s:10.0f}", flush=True)
-
 
 if __name__ == "__main__":
     main()
