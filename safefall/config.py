@@ -130,6 +130,8 @@ class TrainConfig:
     validation_hz: Optional[float] = None  # their control rate (None: env.control_hz, the training rate)
     validation_seed: int = 20240  # their own seed: the same falls for every training seed
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
+    demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle DIR --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
+    demo_fraction: float = 0.5  # share of every minibatch drawn from the demonstrations (RLPD's symmetric sampling)
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
 
@@ -302,6 +304,14 @@ def validate(cfg: Any) -> None:
         positive("train.time_limit_min", t.time_limit_min)
     positive("train.validate_every_steps", t.validate_every_steps, strict=False)
     positive("train.validation_falls", t.validation_falls)
+    if t.get("demos"):
+        if cfg.env.kind != "fall":
+            raise ConfigError("train.demos replays oracle falls; it works with env=fall only (leave it unset with env=gym)")
+        if not 0.0 < t.demo_fraction < 1.0:
+            raise ConfigError(f"train.demo_fraction={t.demo_fraction} must be in (0, 1)")
+        if not Path(t.demos).is_file():
+            raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
+                              f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")
     if t.validation_hz is not None:
         positive("train.validation_hz", t.validation_hz)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:

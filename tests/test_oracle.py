@@ -58,3 +58,22 @@ def test_cli_refuses_an_unknown_env_key(capsys):
     with pytest.raises(SystemExit):
         main(["forward", "--falls", "1", "--env", "reward.head_contakt=2"])
     assert "head_contakt" in capsys.readouterr().err
+
+
+def test_two_workers_find_what_one_finds_and_the_json_serves_as_demonstrations(tmp_path):
+    """--workers splits the falls over processes without changing any fall's search (its seed is
+    --seed + its index); each result keeps the best rollout's knots, which train.demos replays."""
+    import json
+
+    from safefall.learning.demos import load_demos
+
+    argv = ["forward", "--falls", "3", "--population", "4", "--elites", "2", "--iterations", "1", "--seed", "1",
+            "--env", "episode_s=0.8"]
+    main(argv + ["--json", str(tmp_path / "one.json")])
+    main(argv + ["--json", str(tmp_path / "two.json"), "--workers", "2"])
+    one, two = (json.loads((tmp_path / f"{n}.json").read_text())["falls"] for n in ("one", "two"))
+    assert [r["knots"] for r in one] == [r["knots"] for r in two]
+    assert [r["cost"] for r in one] == [r["cost"] for r in two]
+    assert np.asarray(one[0]["knots"]).shape == (8, 8)  # --knots 8 values for each of the 8 motors
+    falls, knots = load_demos(tmp_path / "two.json", "forward")
+    assert len(falls) == sum(r["saved"] for r in two) and len(knots) == len(falls)

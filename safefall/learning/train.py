@@ -35,6 +35,7 @@ from safefall.reporting.plots import learning_curve_figure, save as save_figure
 from safefall.reporting.validation import Score, Validator
 from safefall.learning.factory import (fall_input_scale, gym_input_scale, make_collector, make_environment,
                               make_gym_environment)
+from safefall.learning.demos import MixedSampler, demo_buffer, demo_split
 from safefall.learning.logger import Logger, Progress
 from safefall.reporting.plots import evaluation_figures
 from safefall.learning.replay import RewardRewritingWriter, buffer_state, load_buffer_state, make_replay_buffer
@@ -73,8 +74,21 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
                                     gamma=float(cfg.agent.gamma), rewrite=rewrite)
               if rewrite or n_step > 1 else None)
-    buffer = make_replay_buffer(cfg.agent.buffer_size, cfg.agent.batch_size, writer)
+    use_demos = fall and bool(cfg.train.get("demos"))  # oracle demonstrations in every minibatch (RLPD)
+    n_online, n_demo = (demo_split(float(cfg.train.demo_fraction), int(cfg.agent.batch_size)) if use_demos
+                        else (int(cfg.agent.batch_size), 0))
+    buffer = make_replay_buffer(cfg.agent.buffer_size, n_online, writer)
     keep = STORED_KEYS + (EPISODE_KEYS if writer is not None else ()) + (REWRITE_KEYS if rewrite else ())
+    sampler, demo_info = buffer, None  # what each update's minibatch comes from
+    if use_demos:
+        demo_writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
+                                             gamma=float(cfg.agent.gamma), rewrite=rewrite) if writer is not None else None)
+        demos, kept, offered = demo_buffer(cfg, keep, demo_writer, seed=cfg.seed + 7919, batch_size=n_demo)
+        sampler = MixedSampler(buffer, demos)
+        demo_info = {"file": str(cfg.train.demos), "falls": kept, "head_safe_in_file": offered,
+                     "transitions": len(demos), "per_minibatch": n_demo}
+        print(f"demonstrations: {kept} of the {offered} head-safe oracle falls in {cfg.train.demos} stayed head-safe "
+              f"in the training env ({len(demos)} transitions, {n_demo} of every {cfg.agent.batch_size})")
 
     # ---- state: fresh or resumed -------------------------------------------------------------
     state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
@@ -128,7 +142,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             update_debt += frames * float(cfg.train.updates_per_step)
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
             for _ in range(n_updates):
-                out = update(buffer.sample().to(device))
+                out = update(sampler.sample().to(device))
                 average.update()
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0.0) + v
@@ -179,7 +193,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     results: dict[str, Any] = {"train": {"steps": state["frames"], "updates": state["updates"],
                                          "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"],
-                                         "selected": state["best"]}}
+                                         "selected": state["best"], "demos": demo_info}}
     if fall and cfg.train.evaluate_at_end:
         evaluation = evaluate(cfg, policy_controller(shipped, device))
         evaluation["train"] = results["train"]

@@ -25,12 +25,20 @@ head where a head-safe one exists means the reward's optimum is not the bar's.
 
 ``python -m safefall.reporting.oracle forward --falls 32 --json oracle.json`` (uniform validation
 falls of 4.1.2, their own seed, 100 Hz as in training).
+
+Each fall's result keeps the best rollout's knots (``knots``, [K][M] command values), so the JSON
+also serves as demonstrations: ``train.demos=oracle.json`` replays the head-safe ones into the
+replay buffer (:mod:`safefall.learning.demos`). Draw those falls with a ``--seed`` other than the
+validation seed, so that no validation fall is trained on.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from typing import Any, Sequence
 
 import numpy as np
@@ -83,7 +91,8 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     """CEM on one fall. ``objective="head"``: the best rollout's head cost, whether it is head-safe
     (the search stops at the first), its return and the iterations used. ``"reward"``: every
     iteration maximising the return; the best-return rollout's return and head hit, and the best
-    return among the head-safe rollouts seen (None if none was)."""
+    return among the head-safe rollouts seen (None if none was). Either way ``knots`` holds the best
+    rollout's [K][M] command knots (:func:`knot_commands` turns them into its commands)."""
     from safefall.api import fall_env
 
     if objective not in OBJECTIVES:
@@ -94,7 +103,7 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     steps = int(round(float(env_cfg.episode_s) * float(env_cfg.control_hz)))
     m = len(ACTUATED_JOINTS)
     mean, std = np.zeros((knots, m)), np.full((knots, m), init_std)
-    best = {"cost": np.inf, "head_hit": True, "return": None, "iteration": None}
+    best = {"cost": np.inf, "head_hit": True, "return": None, "iteration": None, "knots": None}
     safe_return, freed, ran = None, None, 0
     try:
         for it in range(iterations):
@@ -111,7 +120,8 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
                 safe_return = r if safe_return is None else max(safe_return, r)
             k = int(np.argmin(costs))
             if costs[k] < best["cost"]:
-                best = {"cost": float(costs[k]), "head_hit": bool(hits[k]), "return": float(returns[k]), "iteration": it}
+                best = {"cost": float(costs[k]), "head_hit": bool(hits[k]), "return": float(returns[k]), "iteration": it,
+                        "knots": samples[k].tolist()}
             if objective == "head" and not best["head_hit"]:
                 break
             elite = samples[np.argsort(costs)[:elites]]
@@ -122,7 +132,7 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     return {"fall": fall.to_dict(), "objective": objective, "saved": not best["head_hit"], "cost": best["cost"],
             "return": best["return"], "best_safe_return": safe_return, "freed_cost": freed["cost"],
             "freed_return": freed["return"], "freed_head_hit": freed["head_hit"], "iterations": ran,
-            "best_iteration": best["iteration"]}
+            "best_iteration": best["iteration"], "knots": best["knots"]}
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -146,10 +156,11 @@ def main(argv: Sequence[str] | None = None) -> None:
                              "reward: maximise the env's episode return, every iteration")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                         help="an env.* setting, e.g. --env reward.head_contact=2 (repeatable)")
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per worker")
+    parser.add_argument("--workers", type=int, default=1, help="falls searched at once, one process each")
     parser.add_argument("--json", default=None, help="write every fall's result here")
     args = parser.parse_args(argv)
-    for name in ("falls", "population", "iterations", "knots"):
+    for name in ("falls", "population", "iterations", "knots", "workers"):
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be at least 1")
     if not 1 <= args.elites <= args.population:
@@ -167,18 +178,18 @@ def main(argv: Sequence[str] | None = None) -> None:
         parser.error(f"--env: {exc}")
     falls = validation_falls(args.direction, cfg.falls, args.falls, args.seed)
     results, t0 = [], time.perf_counter()
-    for i, fall in enumerate(falls):
-        r = save_fall(cfg, fall, population=args.population, elites=args.elites, iterations=args.iterations,
-                      knots=args.knots, seed=args.seed + i, objective=args.objective)
-        r["arms_back"] = arms_back(fall)  # the validation report's arm-pose axis: 0 arms forward, 1 back
-        results.append(r)
-        safe = "none" if r["best_safe_return"] is None else f"{r['best_safe_return']:.3f}"
-        print(f"fall {i:3d}: arms back {r['arms_back']:.2f}  {'saved' if r['saved'] else 'head hit'} "
-              f"after {r['iterations']} iterations (cost {r['cost']:.3f}, freed {r['freed_cost']:.3f}; "
-              f"return {r['return']:.3f}, best head-safe return {safe}, freed {r['freed_return']:.3f})", flush=True)
-        if args.json:  # after every fall: an interrupted search keeps what it found
-            write_json_atomic(args.json, {"direction": args.direction, "settings": vars(args) | {"json": None},
-                                          "falls": results, "wall_clock_s": time.perf_counter() - t0})
+    search = partial(_search, cfg, args)
+    with _pool(args.workers) as pool:
+        for i, r in enumerate(pool.map(search, range(len(falls)), falls)):  # in fall order
+            r["arms_back"] = arms_back(falls[i])  # the validation report's arm-pose axis: 0 arms forward, 1 back
+            results.append(r)
+            safe = "none" if r["best_safe_return"] is None else f"{r['best_safe_return']:.3f}"
+            print(f"fall {i:3d}: arms back {r['arms_back']:.2f}  {'saved' if r['saved'] else 'head hit'} "
+                  f"after {r['iterations']} iterations (cost {r['cost']:.3f}, freed {r['freed_cost']:.3f}; "
+                  f"return {r['return']:.3f}, best head-safe return {safe}, freed {r['freed_return']:.3f})", flush=True)
+            if args.json:  # after every fall: an interrupted search keeps what it found
+                write_json_atomic(args.json, {"direction": args.direction, "settings": vars(args) | {"json": None},
+                                              "falls": results, "wall_clock_s": time.perf_counter() - t0})
     locked = locked_head_hits(cfg, falls, args.seed)
     for r, hit in zip(results, locked):
         r["locked_head_hit"] = hit
@@ -195,6 +206,33 @@ def main(argv: Sequence[str] | None = None) -> None:
         if part:
             print(f"  arms back {lo:.2f}-{min(hi, 1.0):.2f}: oracle saved {sum(r['saved'] for r in part)} of {len(part)}, "
                   f"locked {sum(not r['locked_head_hit'] for r in part)}")
+
+
+def _search(cfg: Any, args: argparse.Namespace, i: int, fall: FallSpec) -> dict[str, Any]:
+    """CEM on fall ``i`` with the command line's settings (its own seed, ``--seed`` + i)."""
+    torch.set_num_threads(args.threads)
+    return save_fall(cfg, fall, population=args.population, elites=args.elites, iterations=args.iterations,
+                     knots=args.knots, seed=args.seed + i, objective=args.objective)
+
+
+class _Serial:
+    """A pool of one: map in this process (no fork, tracebacks as they are)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    @staticmethod
+    def map(fn, *iterables):
+        return map(fn, *iterables)
+
+
+def _pool(workers: int):
+    if workers == 1:
+        return _Serial()
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
 
 
 def reward_alignment(results: list[dict[str, Any]]) -> str:
