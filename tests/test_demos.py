@@ -22,8 +22,9 @@ KEEP = STORED_KEYS + EPISODE_KEYS + REWRITE_KEYS
 
 
 def write_demos(path, falls, knots, direction="forward", saved=None):
-    entries = [{"fall": f.to_dict(), "saved": True if saved is None else saved[i], "knots": np.asarray(k).tolist()}
-               for i, (f, k) in enumerate(zip(falls, knots))]
+    entries = [{"fall": f.to_dict(), "saved": ok, "best_safe_return": -1.0 if ok else None,
+                "safe_knots": np.asarray(k).tolist() if ok else None}
+               for f, k, ok in zip(falls, knots, [True] * len(falls) if saved is None else saved)]
     path.write_text(json.dumps({"direction": direction, "falls": entries}))
     return path
 

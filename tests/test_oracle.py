@@ -76,4 +76,21 @@ def test_two_workers_find_what_one_finds_and_the_json_serves_as_demonstrations(t
     assert [r["cost"] for r in one] == [r["cost"] for r in two]
     assert np.asarray(one[0]["knots"]).shape == (8, 8)  # --knots 8 values for each of the 8 motors
     falls, knots = load_demos(tmp_path / "two.json", "forward")
-    assert len(falls) == sum(r["saved"] for r in two) and len(knots) == len(falls)
+    assert len(falls) == sum(r["best_safe_return"] is not None for r in two) >= 1 and len(knots) == len(falls)
+
+
+def test_the_demonstration_is_the_head_safe_rollout_of_highest_return():
+    """safe_knots replay to best_safe_return: the head-safe rollout the reward likes best, not
+    the one sinking the head least (the search's own pick, knots)."""
+    from safefall.api import fall_env
+    from safefall.reporting.oracle import rollout_costs
+    from safefall.simulation.falls import FixedFalls
+
+    cfg = env_config(episode_s=0.3)  # too short to land: every rollout is head-safe
+    fall = replace(test_cases("forward")[0], jitter=0.0)
+    r = save_fall(cfg, fall, population=6, elites=2, iterations=1, seed=3)
+    env = fall_env(cfg, FixedFalls([fall]), num_envs=1, control_hz=float(cfg.control_hz), seed=0)
+    _, hit, ret = rollout_costs(env, knot_commands(np.asarray([r["safe_knots"]]), 30))
+    env.close()
+    assert not hit[0] and ret[0] == pytest.approx(r["best_safe_return"], abs=1e-5)
+    assert r["best_safe_return"] >= r["freed_return"]  # the freed command is among the candidates

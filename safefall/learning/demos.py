@@ -8,7 +8,8 @@ way to hand such solutions to an off-policy learner: keep them in a second buffe
 share of every minibatch (``train.demo_fraction``, RLPD's symmetric 0.5) from it. Nothing else in
 SAC changes; there is no behaviour-cloning term.
 
-A demonstration is an oracle JSON's fall and its best command knots. :func:`demo_buffer` replays
+A demonstration is an oracle JSON's fall and the knots of the highest-return head-safe rollout
+the search saw there (``safe_knots``). :func:`demo_buffer` replays
 each command sequence open-loop in the *training* env (its transforms, reward weights and
 physics), so the transitions carry the observations, rewards (Eq. 4.4-4.7, rewritten by Eq. 4.1 as
 the online ones are) and flags that training itself would have produced. The env's initial-state
@@ -37,7 +38,8 @@ class DemoError(ValueError):
 
 
 def load_demos(path: str | Path, direction: str) -> tuple[list[FallSpec], list[np.ndarray]]:
-    """The falls of an oracle JSON whose best rollout was head-safe, and their [K, M] command knots."""
+    """The falls of an oracle JSON in which a head-safe rollout was seen, and the [K, M] command
+    knots of the highest-return one (``safe_knots``)."""
     path = Path(path)
     if not path.is_file():
         raise DemoError(f"demonstrations file not found: {path} (write one with python -m safefall.reporting.oracle "
@@ -53,16 +55,16 @@ def load_demos(path: str | Path, direction: str) -> tuple[list[FallSpec], list[n
                         f"direction={direction!r}")
     falls, knots = [], []
     for i, entry in enumerate(data["falls"]):
-        if not entry.get("saved"):
-            continue
-        if entry.get("knots") is None:
-            raise DemoError(f"{path}: fall {i} has no 'knots' (written by an oracle from before they were kept; "
+        if entry.get("best_safe_return") is None and not entry.get("saved"):
+            continue  # no head-safe rollout was seen
+        if entry.get("safe_knots") is None:
+            raise DemoError(f"{path}: fall {i} has no 'safe_knots' (written by an oracle from before they were kept; "
                             "run it again)")
         try:
             falls.append(FallSpec(**entry["fall"]))
         except (TypeError, ValueError) as err:
             raise DemoError(f"{path}: fall {i}: {err}") from None
-        k = np.asarray(entry["knots"], dtype=np.float64)
+        k = np.asarray(entry["safe_knots"], dtype=np.float64)
         if k.ndim != 2 or (knots and k.shape != knots[0].shape):
             raise DemoError(f"{path}: fall {i}: knots of shape {k.shape}; expected one [K, M] shape for all")
         knots.append(k)

@@ -26,9 +26,10 @@ head where a head-safe one exists means the reward's optimum is not the bar's.
 ``python -m safefall.reporting.oracle forward --falls 32 --json oracle.json`` (uniform validation
 falls of 4.1.2, their own seed, 100 Hz as in training).
 
-Each fall's result keeps the best rollout's knots (``knots``, [K][M] command values), so the JSON
-also serves as demonstrations: ``train.demos=oracle.json`` replays the head-safe ones into the
-replay buffer (:mod:`safefall.learning.demos`). Draw those falls with a ``--seed`` other than the
+Each fall's result keeps the best rollout's knots (``knots``, [K][M] command values) and those of
+the highest-return head-safe rollout it saw (``safe_knots``), so the JSON also serves as
+demonstrations: ``train.demos=oracle.json`` replays the latter into the replay buffer
+(:mod:`safefall.learning.demos`). Draw those falls with a ``--seed`` other than the
 validation seed, so that no validation fall is trained on.
 """
 
@@ -92,7 +93,9 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     (the search stops at the first), its return and the iterations used. ``"reward"``: every
     iteration maximising the return; the best-return rollout's return and head hit, and the best
     return among the head-safe rollouts seen (None if none was). Either way ``knots`` holds the best
-    rollout's [K][M] command knots (:func:`knot_commands` turns them into its commands)."""
+    rollout's [K][M] command knots (:func:`knot_commands` turns them into its commands) and
+    ``safe_knots`` those of the highest-return head-safe rollout seen (None if none was): the
+    demonstration ``train.demos`` replays, the head-safe fall the reward likes best."""
     from safefall.api import fall_env
 
     if objective not in OBJECTIVES:
@@ -104,7 +107,7 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     m = len(ACTUATED_JOINTS)
     mean, std = np.zeros((knots, m)), np.full((knots, m), init_std)
     best = {"cost": np.inf, "head_hit": True, "return": None, "iteration": None, "knots": None}
-    safe_return, freed, ran = None, None, 0
+    safe_return, safe_knots, freed, ran = None, None, None, 0
     try:
         for it in range(iterations):
             ran = it + 1
@@ -116,8 +119,9 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
             if it == 0:
                 freed = {"cost": float(costs[0]), "head_hit": bool(hits[0]), "return": float(returns[0])}
             if (~hits).any():
-                r = float(returns[~hits].max())
-                safe_return = r if safe_return is None else max(safe_return, r)
+                j = int(np.flatnonzero(~hits)[np.argmax(returns[~hits])])
+                if safe_return is None or returns[j] > safe_return:
+                    safe_return, safe_knots = float(returns[j]), samples[j].tolist()
             k = int(np.argmin(costs))
             if costs[k] < best["cost"]:
                 best = {"cost": float(costs[k]), "head_hit": bool(hits[k]), "return": float(returns[k]), "iteration": it,
@@ -132,7 +136,8 @@ def save_fall(env_cfg: Any, fall: FallSpec, *, population: int = 48, elites: int
     return {"fall": fall.to_dict(), "objective": objective, "saved": not best["head_hit"], "cost": best["cost"],
             "return": best["return"], "best_safe_return": safe_return, "freed_cost": freed["cost"],
             "freed_return": freed["return"], "freed_head_hit": freed["head_hit"], "iterations": ran,
-            "best_iteration": best["iteration"], "knots": best["knots"]}
+            "best_iteration": best["iteration"], "knots": best["knots"],
+            "safe_knots": safe_knots}
 
 
 def main(argv: Sequence[str] | None = None) -> None:
