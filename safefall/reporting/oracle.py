@@ -39,6 +39,7 @@ import argparse
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from functools import partial
 from typing import Any, Sequence
 
@@ -184,8 +185,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     falls = validation_falls(args.direction, cfg.falls, args.falls, args.seed)
     results, t0 = [], time.perf_counter()
     search = partial(_search, cfg, args)
-    with _pool(args.workers) as pool:
-        for i, r in enumerate(pool.map(search, range(len(falls)), falls)):  # in fall order
+    workers = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("fork")) if args.workers > 1 else None
+    with workers or nullcontext():
+        for i, r in enumerate((workers.map if workers else map)(search, range(len(falls)), falls)):  # in fall order
             r["arms_back"] = arms_back(falls[i])  # the validation report's arm-pose axis: 0 arms forward, 1 back
             results.append(r)
             safe = "none" if r["best_safe_return"] is None else f"{r['best_safe_return']:.3f}"
@@ -218,26 +220,6 @@ def _search(cfg: Any, args: argparse.Namespace, i: int, fall: FallSpec) -> dict[
     torch.set_num_threads(args.threads)
     return save_fall(cfg, fall, population=args.population, elites=args.elites, iterations=args.iterations,
                      knots=args.knots, seed=args.seed + i, objective=args.objective)
-
-
-class _Serial:
-    """A pool of one: map in this process (no fork, tracebacks as they are)."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    @staticmethod
-    def map(fn, *iterables):
-        return map(fn, *iterables)
-
-
-def _pool(workers: int):
-    if workers == 1:
-        return _Serial()
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
 
 
 def reward_alignment(results: list[dict[str, Any]]) -> str:
