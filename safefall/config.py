@@ -130,7 +130,7 @@ class TrainConfig:
     validation_hz: Optional[float] = None  # their control rate (None: env.control_hz, the training rate)
     validation_seed: int = 20240  # their own seed: the same falls for every training seed
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
-    demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle DIR --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
+    demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle forward --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
     demo_fraction: float = 0.5  # share of every minibatch drawn from the demonstrations (RLPD's symmetric sampling)
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
