@@ -194,18 +194,17 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as out:
             if args.only == "reference":
                 (ref, ref_s), (ours, ours_s) = run_ref(), nan
-            elif args.parallel:  # both at once, one core each
+            else:  # --parallel: both at once, one core each; else one after the other
+                if not args.parallel:
+                    ref, ref_s = run_ref()
                 start = time.perf_counter()
                 proc = start_safefall(task, int(steps), args.seed, args.threads, args.safefall_args, out)
-                ref, ref_s = run_ref()
-                ours, ours_s = finish_safefall(proc, out, start)
-            else:  # one after the other
-                ref, ref_s = run_ref()
-                start = time.perf_counter()
-                proc = start_safefall(task, int(steps), args.seed, args.threads, args.safefall_args, out)
+                if args.parallel:
+                    ref, ref_s = run_ref()
                 ours, ours_s = finish_safefall(proc, out, start)
         ratio = ours / ref if ref else float("nan")  # nan where a side was not run
         print(f"{task:24s} {int(steps):7d} {ref:10.1f} {ours:9.1f} {ratio:6.2f} {ref_s:7.0f} {ours_s:10.0f}", flush=True)
+
 
 if __name__ == "__main__":
     main()

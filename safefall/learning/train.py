@@ -71,9 +71,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     optimizer = make_optimizer(loss, cfg.agent)
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     rewrite, n_step = fall and bool(cfg.agent.rewrite), int(cfg.agent.get("n_step", 1))
-    writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
-                                    gamma=float(cfg.agent.gamma), rewrite=rewrite)
-              if rewrite or n_step > 1 else None)
+
+    def make_writer() -> RewardRewritingWriter | None:  # one per buffer: a writer holds its pending episodes
+        return (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
+                                      gamma=float(cfg.agent.gamma), rewrite=rewrite) if rewrite or n_step > 1 else None)
+
+    writer = make_writer()
     use_demos = fall and bool(cfg.train.get("demos"))  # oracle demonstrations in every minibatch (RLPD)
     n_online, n_demo = (demo_split(float(cfg.train.demo_fraction), int(cfg.agent.batch_size)) if use_demos
                         else (int(cfg.agent.batch_size), 0))
@@ -81,9 +84,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     keep = STORED_KEYS + (EPISODE_KEYS if writer is not None else ()) + (REWRITE_KEYS if rewrite else ())
     sampler, demo_info = buffer, None  # what each update's minibatch comes from
     if use_demos:
-        demo_writer = (RewardRewritingWriter(cfg.agent.rewrite_lambda, cfg.agent.rewrite_horizon, n_step=n_step,
-                                             gamma=float(cfg.agent.gamma), rewrite=rewrite) if writer is not None else None)
-        demos, kept, offered = demo_buffer(cfg, keep, demo_writer, seed=cfg.seed + 7919, batch_size=n_demo)
+        demos, kept, offered = demo_buffer(cfg, keep, make_writer(), seed=cfg.seed + 7919, batch_size=n_demo)
         sampler = MixedSampler(buffer, demos)
         demo_info = {"file": str(cfg.train.demos), "falls": kept, "head_safe_in_file": offered,
                      "transitions": len(demos), "per_minibatch": n_demo}
