@@ -147,13 +147,15 @@ def main() -> None:
     data = fake_transitions(20000)
     print(f"threads={args.threads} batch={args.batch_size} updates={args.updates}")
     print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s} {'fused ms':>9s} {'ratio':>6s}"
-          + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else ""))
+          + f" {'manual ms':>10s} {'ratio':>6s}" + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else ""))
     for units in args.units:
         cfg = OmegaConf.structured(AgentConfig(hidden_units=units, batch_size=args.batch_size))
         ours = time_safefall(cfg, data, args.updates)
         bare = time_bare(cfg, data, args.updates)
         fused = time_safefall(cfg, data, args.updates, loss_kind="fused")
-        line = f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f} {fused * 1e3:9.2f} {fused / bare:6.2f}"
+        manual = time_safefall(cfg, data, args.updates, loss_kind="manual")
+        line = (f"{units:5d} {ours * 1e3:12.2f} {bare * 1e3:8.2f} {ours / bare:6.2f} {fused * 1e3:9.2f} {fused / bare:6.2f}"
+                f" {manual * 1e3:10.2f} {manual / bare:6.2f}")
         if args.compile:
             compiled = time_safefall(cfg, data, args.updates, compile=True)
             line += f" {compiled * 1e3:12.2f} {compiled / bare:6.2f}"

@@ -104,7 +104,7 @@ class AgentConfig:
     n_step: int = 1  # not in the thesis: n-step TD targets, sum_{k<n} gamma^k r_{t+k} + gamma^n bootstrap, built per finished episode after Eq. 4.1 (1 = the thesis's one-step targets)
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     normalise_inputs: bool = False  # not in the thesis: every network divides its inputs by their max |value| (the probe's), so Adam steps all first-layer weights alike
-    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster)
+    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster) | manual (safefall/learning/manual_sac.py: the fused loss's gradients written by hand, no autograd)
     update_order: str = "joint"  # joint: every loss on the networks before the step, one Adam step (as TorchRL's sota SAC steps); sequential: the critics step first and the actor's loss reads them stepped (Haarnoja et al. 2018b, CleanRL)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
@@ -266,7 +266,7 @@ def validate(cfg: Any) -> None:
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
-    choice("agent.loss", cfg.agent.loss, ("torchrl", "fused"))
+    choice("agent.loss", cfg.agent.loss, ("torchrl", "fused", "manual"))
     choice("agent.version", cfg.agent.version, SAC_VERSIONS)
     choice("agent.alpha_scale", cfg.agent.alpha_scale, ALPHA_SCALES)
     choice("agent.update_order", cfg.agent.update_order, UPDATE_ORDERS)
@@ -288,7 +288,14 @@ def validate(cfg: Any) -> None:
         positive(f"agent.{key}", a[key], strict=False)
     if (a.caps_temporal > 0 or a.caps_spatial > 0) and a.loss != "fused":
         raise ConfigError(f"agent.caps_temporal / agent.caps_spatial need agent.loss=fused (got agent.loss={a.loss!r}): "
-                          "TorchRL's SACLoss has no smoothness term")
+                          "TorchRL's SACLoss and the manual loss have no smoothness term")
+    if a.loss == "manual":
+        unsupported = {"agent.critic_layer_norm=true": a.critic_layer_norm,
+                       "agent.update_order=sequential": a.update_order == "sequential", "agent.compile=true": a.compile}
+        named = [k for k, on in unsupported.items() if on]
+        if named:
+            raise ConfigError(f"agent.loss=manual writes the joint update of plain ReLU MLPs by hand and does not take "
+                              f"{', '.join(named)}; use agent.loss=fused for it")
     if a.caps_temporal > 0 and a.n_step > 1:
         raise ConfigError(f"agent.caps_temporal needs agent.n_step=1 (got agent.n_step={a.n_step}): with n-step "
                           "transitions the stored next state lies n control steps on, not one")

@@ -138,11 +138,12 @@ def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_p
     assert again["cases"] == first["cases"]
 
 
-def test_the_fused_loss_trains_checkpoints_and_resumes(make_cfg, tmp_path):
+@pytest.mark.parametrize("loss", ["fused", "manual"])
+def test_the_fused_and_manual_losses_train_checkpoint_and_resume(make_cfg, tmp_path, loss):
     run = tmp_path / "run"
     run.mkdir()
-    train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=150")), run)
-    results = train(make_cfg(*small(tmp_path, "agent.loss=fused", "train.steps=300", "resume=true")), run)
+    train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=150")), run)
+    results = train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=300", "resume=true")), run)
     assert results["train"]["steps"] == 300 and len(results["cases"]) == 9
     assert "q2.mlp.0.weight" in load(run / "checkpoints" / "last.pt")["loss"]
 

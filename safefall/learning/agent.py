@@ -160,12 +160,13 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
     v2 = cfg.get("version", "v1") == "v2"
     if v2 != (value is None):
         raise ValueError("SAC v1 needs the state-value network and v2 none: build both with the same agent.version")
-    if cfg.get("loss", "torchrl") == "fused":
+    if cfg.get("loss", "torchrl") in ("fused", "manual"):
         from safefall.learning.fused_sac import FusedSACLoss, FusedSoftUpdate
+        from safefall.learning.manual_sac import ManualSACLoss
 
         q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]
-        loss = FusedSACLoss(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
+        loss = (ManualSACLoss if cfg.get("loss") == "manual" else FusedSACLoss)(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
                             alpha_init=initial_alpha(cfg, n_actuators),
                             target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
                             gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,

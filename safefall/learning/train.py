@@ -249,6 +249,17 @@ def make_update(loss, optimizer, target_update, compile: bool = False, order: st
     sota SAC does); the optimiser stays eager (fused Adam)."""
     if order not in UPDATE_ORDERS:
         raise ValueError(f"unknown agent.update_order={order!r}; valid choices: {list(UPDATE_ORDERS)}")
+    if hasattr(loss, "write_gradients"):  # agent.loss=manual: the gradients without autograd
+        if order != "joint" or compile:
+            raise ValueError("agent.loss=manual writes the joint update's gradients by hand: it takes neither "
+                             "agent.update_order=sequential nor agent.compile=true (use agent.loss=fused)")
+
+        def manual_update(batch: TensorDictBase) -> dict[str, float]:
+            out = loss.write_gradients(batch)
+            optimizer.step()
+            target_update.step()
+            return {k: float(out[k]) for k in LOGGED}
+        return manual_update
     phases = [loss] if order == "joint" else list(loss_phases(loss))
 
     def backward(part):
