@@ -154,8 +154,9 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
                      input_scale: torch.Tensor | None = None) -> tuple[SACLoss, SoftUpdate]:
     """The SAC loss (v1: Eq. 3.2-3.9; v2 without V, ``agent.version``) and the Polyak update of its
     targets (tau, Table 1): TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one
-    (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`) on the same networks. The fused loss
-    also takes CAPS smoothness terms (``agent.caps_*``), whose spatial noise is scaled by
+    (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`; ``agent.loss=manual``,
+    :mod:`safefall.learning.manual_sac`, the fused loss with hand-written gradients) on the same
+    networks. The fused loss also takes CAPS smoothness terms (``agent.caps_*``), whose spatial noise is scaled by
     ``input_scale`` (each input's max |value|; ones if not given)."""
     v2 = cfg.get("version", "v1") == "v2"
     if v2 != (value is None):
@@ -166,13 +167,14 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
 
         q2 = type(qvalue.module)()  # a second critic built and initialised (Eq. 4.2) like the first
         spec = actor.spec["action"]
-        loss = (ManualSACLoss if cfg.get("loss") == "manual" else FusedSACLoss)(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
-                            alpha_init=initial_alpha(cfg, n_actuators),
-                            target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
-                            gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,
-                            caps_temporal=float(cfg.get("caps_temporal", 0.0)),
-                            caps_spatial=float(cfg.get("caps_spatial", 0.0)),
-                            caps_sigma=float(cfg.get("caps_sigma", 0.02)), input_scale=input_scale)
+        kind = ManualSACLoss if cfg.get("loss") == "manual" else FusedSACLoss  # manual: the same loss, gradients by hand
+        loss = kind(actor.module[0].module, qvalue.module, q2, None if v2 else value.module,
+                    alpha_init=initial_alpha(cfg, n_actuators),
+                    target_entropy=target_entropy(min_entropy_per_actuator, n_actuators),
+                    gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,
+                    caps_temporal=float(cfg.get("caps_temporal", 0.0)),
+                    caps_spatial=float(cfg.get("caps_spatial", 0.0)),
+                    caps_sigma=float(cfg.get("caps_sigma", 0.02)), input_scale=input_scale)
         return loss, FusedSoftUpdate(loss, tau=float(cfg.tau))
     loss = SACLoss(
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",

@@ -20,6 +20,7 @@ import math
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import NormalParamExtractor
 from torch import nn
 
 from safefall.learning.fused_sac import FusedSACLoss
@@ -37,12 +38,14 @@ class _Stack:
     def __init__(self, net: nn.Module, what: str):
         self.inv_scale: torch.Tensor | None = None
         self.layers: list[nn.Linear] = []
+        from safefall.learning.agent import InputScale
+
         for m in net.modules():
             if isinstance(m, nn.Linear):
                 self.layers.append(m)
-            elif type(m).__name__ == "InputScale":
+            elif isinstance(m, InputScale):
                 self.inv_scale = m.inv_scale
-            elif not isinstance(m, (nn.Sequential, nn.ReLU)) and type(m).__name__ not in ("MLP", "NormalParamExtractor", "_QNet"):
+            elif not (isinstance(m, (nn.Sequential, nn.ReLU, NormalParamExtractor)) or type(m).__name__ == "_QNet"):
                 raise ValueError(f"agent.loss=manual writes the backward of plain ReLU MLPs; the {what} has a "
                                  f"{type(m).__name__} (LayerNorm critics need agent.loss=fused)")
 
