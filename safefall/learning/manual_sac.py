@@ -124,8 +124,7 @@ class ManualSACLoss(FusedSACLoss):
             self._q_target = [_Stack(self.q1_target, "Q target"), _Stack(self.q2_target, "Q target")]
         else:
             self._v, self._v_target = _Stack(self.value, "state-value network"), _Stack(self.value_target, "V target")
-        self._obs_dim = self._actor.layers[0].in_features
-        self._act = slice(self._obs_dim, None)
+        self._act = slice(self._actor.layers[0].in_features, None)  # a Q-net's action columns
         self._log_half = float(self._half.log().sum())
 
     def _policy(self, obs: torch.Tensor, keep: bool):
