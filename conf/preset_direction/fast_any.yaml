@@ -3,7 +3,9 @@
 # direction=any; see conf/config.yaml): the forward part (fast_forward.yaml) with issue 18's longer
 # time limit. Forward's configuration rather than backward's because it takes twice the steps per
 # minute, and one policy for the whole circle has four directions' worth of falls to learn.
-# Validation draws its 256 falls over the full circle.
+# Validation draws its 256 falls over the full circle. The first two seeds (controllers/curves/any-v2/)
+# ran before forward's part moved to the manual update with 8 falls and 0.25 updates per step:
+# their configs are beside their curves.
 defaults:
   - fast_forward
   - _self_

@@ -3,13 +3,15 @@
 # see conf/config.yaml): what trained controllers/forward on the corrected simulation. Against
 # Table 1 it changes the learner to the textbook SAC of env=gym (issue 16): SAC v2 (target Q-nets,
 # no state-value network), lr 3e-4 for the actor and 1e-3 for the critics, a replay buffer of 10^6
-# transitions instead of 20,000, and the fused loss, on 2 x 128 networks with one update per two
-# steps. Two things here are not in the thesis: the torso-tilt cost (a reward term) and the policy
+# transitions instead of 20,000, and the hand-written update (agent.loss=manual, the fused loss's
+# gradients without autograd), on 2 x 128 networks; eight falls stepped together and one update per
+# four steps, so the run spends its minutes on more falls (docs/experiments.md, "more falls per
+# update"). Two things here are not in the thesis: the torso-tilt cost (a reward term) and the policy
 # average (it changes only which policy is validated and shipped, not training). The falls are
 # 4.1.2's uniform ones, the distribution the controllers are judged on; the fall mixes that
 # trained the v1 controller are off (env.falls.*_fraction, docs/experiments.md).
 agent:
-  loss: fused             # the same SAC objectives as one LossModule (safefall/learning/fused_sac.py), ~1.4x faster per update
+  loss: manual            # the fused SAC objectives with hand-written gradients (safefall/learning/manual_sac.py): 1.22x the steps of agent.loss=fused
   version: v2             # Haarnoja et al. 2018b: twin target Q-nets, no V (Table 1's v1: agent.version=v1)
   lr: 3.0e-4              # actor (Table 1: 1e-4 for every network)
   critic_lr: 1.0e-3       # Q-nets
@@ -17,8 +19,9 @@ agent:
   hidden_units: 128       # 2 x 128: more updates per minute beat width on forward falls
   policy_average_tau: 5.0e-05  # validate and ship a Polyak average of the actor (time constant 20,000 updates)
 train:
-  updates_per_step: 0.5   # one update per two environment steps
-  time_limit_min: 55      # 430,000 steps on this machine, two runs side by side
+  updates_per_step: 0.25  # one update per four environment steps: 840,000 steps (4,200 falls) in 55 min, where 0.5 with 4 falls took 488,000
+  time_limit_min: 55      # 840,000-850,000 steps on this machine, two runs side by side
 env:
+  num_envs: 8             # falls stepped together (preset/fast.yaml: 4)
   reward:
     upright: 0.1          # -0.1 (1 - cos tilt) per control step ("U10")

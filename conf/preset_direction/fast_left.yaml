@@ -4,7 +4,9 @@
 # controller (issue 18: does a controller trained on left falls alone beat locked, and the
 # any-direction controller, on its own cases?). Forward's rather than backward's because the
 # direction's entropy target is forward's (conf/direction/left.yaml) and it takes twice the steps per
-# minute. 55 minutes, two runs side by side, as the directional controllers of issue 17.
+# minute. 55 minutes, two runs side by side, as the directional controllers of issue 17. The left
+# seed in controllers/curves/left-v2/ ran with forward's earlier part (fused, 4 falls, 0.5 updates
+# per step); its config.yaml is beside it.
 defaults:
   - fast_forward
   - _self_

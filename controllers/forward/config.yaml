@@ -1,6 +1,6 @@
 env:
   kind: fall
-  num_envs: 4
+  num_envs: 8
   control_hz: 100.0
   substeps: 2
   episode_s: 2.0
@@ -87,6 +87,7 @@ agent:
   critic_lr: 0.001
   alpha_lr: 0.0003
   alpha_init: 1.0
+  alpha_scale: per_actuator
   gamma: 0.99
   tau: 0.01
   buffer_size: 1000000
@@ -94,8 +95,11 @@ agent:
   rewrite: true
   rewrite_lambda: 0.98
   rewrite_horizon: 20
+  n_step: 1
   input_scaled_init: true
-  loss: fused
+  normalise_inputs: false
+  loss: manual
+  update_order: joint
   compile: false
   policy_average_tau: 5.0e-05
   critic_layer_norm: false
@@ -107,7 +111,7 @@ train:
   time_limit_min: 55.0
   init_random_steps: 1000
   steps_per_batch: 10
-  updates_per_step: 0.5
+  updates_per_step: 0.25
   log_every_steps: 20000
   checkpoint_every_steps: 80000
   metrics_window: 100
@@ -117,6 +121,8 @@ train:
   validation_hz: null
   validation_seed: 20240
   eval_episodes: 10
+  demos: null
+  demo_fraction: 0.5
   probe_cache_dir: null
   progress: false
 wandb:
