@@ -58,11 +58,14 @@ def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_pa
         merged["baseline"]["cases"] |= {f"{d}_{n}": c for n, c in r["baseline"]["cases"].items()}
     (run / "results.json").write_text(json.dumps(merged))
     card = scorecard(run)
-    assert (card["head_hits"], card["cases"], card["misses"]) == (5, 18, [])  # `any` has no bar of its own
+    own = {d: scorecard(ROOT / "controllers" / d) for d in ("forward", "backward")}
+    hits = own["forward"]["head_hits"] + own["backward"]["head_hits"]
+    assert (card["head_hits"], card["cases"], card["misses"]) == (hits, 18, [])  # `any` has no bar of its own
     for d in ("forward", "backward"):
-        own, sub = scorecard(ROOT / "controllers" / d), card["by_direction"][d]
+        sub = card["by_direction"][d]
         for key in ("head_hits", "cases", "max_head_impact_velocity_mps", "torso_waist_above_baseline", "rubric"):
-            assert sub[key] == own[key], (d, key)
-    assert card["by_direction"]["forward"]["misses"] == ["head_hits", "max_head_impact_velocity_mps",
-                                                         "torso_waist_above_baseline", "E2", "E4", "E5"]
+            assert sub[key] == own[d][key], (d, key)
+        # the same misses on the cases; the merged run has no training curve, so no validation misses
+        assert sub["misses"] == [m for m in own[d]["misses"] if not m.startswith("validation")], d
+    assert card["by_direction"]["forward"]["misses"]  # the shipped forward controller misses part of its bar
     assert "any [forward]" in format_scorecards([card])
