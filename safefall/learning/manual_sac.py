@@ -23,6 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor
 from torch import nn
 
+from safefall.learning.agent import InputScale
 from safefall.learning.fused_sac import FusedSACLoss
 from safefall.learning.replay import STEPS_KEY
 
@@ -38,8 +39,6 @@ class _Stack:
     def __init__(self, net: nn.Module, what: str):
         self.inv_scale: torch.Tensor | None = None
         self.layers: list[nn.Linear] = []
-        from safefall.learning.agent import InputScale
-
         for m in net.modules():
             if isinstance(m, nn.Linear):
                 self.layers.append(m)
