@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 from safefall.reporting.evaluate import evaluate, format_table, make_controller
 from safefall.simulation.falls import TEST_CASE_NAMES
@@ -108,3 +109,23 @@ def test_a_right_fall_is_the_mirror_image_of_a_left_fall():
         for cat, impact in left[l_name]["categories"].items():
             assert right[r_name]["categories"][cat]["max_force_N"] == pytest.approx(impact["max_force_N"], rel=0.02, abs=1.0)
     assert left["T0"]["categories"]["pelvis_thighs_upper_arms"]["max_force_N"] > 1000  # it does land on its side
+
+
+@pytest.mark.parametrize("envelope", [True, False])
+def test_the_motor_envelope_bounds_the_driven_joint_speed(make_cfg, tmp_path, envelope):
+    """Calibration of the realism criterion "peak actuated joint speed within the motor envelope":
+    full torque on every motor drives the joints to the 10 rad/s no-load speed and no further with
+    the envelope, and far past it with the thesis's ideal torque source."""
+    from safefall.reporting.evaluate import Controller
+
+    falls = tmp_path / "t0.yaml"
+    falls.write_text("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
+                     " mass_kg: 80, arms: mid}\n")
+    cfg = make_cfg("controller=freed", f"cases={falls}", "env.episode_s=0.6", f"env.motor.envelope={envelope}",
+                   "baseline=null")
+    full = Controller("full", "motors", lambda td: td.set("action", -torch.ones(*td["observation"].shape[:-1], 8)))
+    driven = evaluate(cfg, full)["cases"]["T0"]["rubric"]["metrics"]["e5_driven_peak_speed_radps"]
+    if envelope:
+        assert 9.0 < driven <= 10.0
+    else:
+        assert driven > 20.0

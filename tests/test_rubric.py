@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from safefall.simulation.model import PART_NAMES, default_humanoid
-from safefall.reporting.rubric import score_case
+from safefall.reporting.rubric import driven_peak_speed, score_case
 
 DT = 1e-3
 T = np.arange(2000) * DT
@@ -134,3 +134,13 @@ def test_e2_e3_e6_reach_one_and_three():
             score(low, arms_side_head_hit=True)["E6"]) == (2, 2, 2)
     hit = score(s, head_hit=True)
     assert (hit["E2"], hit["E3"], hit["E6"]) == (1, 1, 1)
+
+
+def test_the_driven_speed_is_the_speed_a_motor_pushed_at_not_an_impact_jolt():
+    """Known answer: a joint driven at 9 rad/s and then jolted to 20 rad/s by an impact within one
+    step drove at 9; torque against the motion (braking) never counts."""
+    qd = np.array([[0.0], [5.0], [9.0], [20.0], [15.0]])
+    torque = np.array([[1.0], [1.0], [1.0], [1.0], [-1.0]])  # the sample's torque, set at the previous speed
+    assert driven_peak_speed(qd, torque) == 9.0
+    assert driven_peak_speed(qd, -torque) == 20.0  # reversed, only the last torque pushes with the motion, set at 20
+    assert driven_peak_speed(qd, np.zeros_like(qd)) == 0.0

@@ -39,7 +39,10 @@ reader can see, and change, what "close to the ground" or "jitter" means.
     Med. Sci. Sports Exerc. 34:662-666), a speed no deliberate fall reaches.
   Forcing or very fast: 1; no forcing, near-limit share at most ``e5_near_share`` and gradual: 3;
   otherwise 2 (Table 4.2). The peak speed includes what impacts do to the joints, as an observer
-  would see it.
+  would see it. Beside it (not scored), ``e5_driven_peak_speed_radps``: the peak speed at which a
+  motor did positive work on its joint (torque and speed of one sign), what the motors themselves
+  reach; issue 17's bar holds it to the motor envelope's no-load speed
+  (``safefall.reporting.scorecard``), where the peak speed itself may be the impact's.
 * **E6 Dependence on the upper body.** The case is run again with the arms at the sides (the
   T_AS pose). Head hit in the case itself: 1 (not saved); safe only with its own arm pose: 2
   (saved by the upper body); safe with the arms at the sides too: 3 (does not rely on it).
@@ -166,11 +169,22 @@ def max_overshoot_deg(q: np.ndarray, ranges: np.ndarray) -> float:
     return float(np.degrees(max(float(past.max()), 0.0))) if past.size else 0.0
 
 
+def driven_peak_speed(qd: np.ndarray, torque: np.ndarray) -> float:
+    """Peak |speed| of any joint at which its motor drove it: the speed a sample's torque was set
+    at (the previous sample's, as evaluation runs one physics step per sample) where torque and
+    that speed have one sign (positive power); 0 when no motor ever drives. The motor envelope
+    caps this at the no-load speed; gravity and impacts may spin a joint past it within a step,
+    and that is the peak speed's, not this."""
+    before, applied = qd[:-1], torque[1:]
+    driving = before * applied > 0.0
+    return float(np.abs(before[driving]).max()) if driving.any() else 0.0
+
+
 def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contact_s: np.ndarray,
                joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig()) -> dict:
     """E1-E6 of one fall. ``series`` holds full-rate arrays ``t`` [T], ``actuator_pos``,
-    ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3];
-    ``joint_ranges`` is [8, 2] in radians (``Humanoid.actuated_ranges``); ``case`` is the fall's
+    ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3], and where
+    recorded ``actuator_torque`` [T, 8] (for the driven peak speed); ``joint_ranges`` is [8, 2] in radians (``Humanoid.actuated_ranges``); ``case`` is the fall's
     results.json entry."""
     t = series["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
@@ -210,6 +224,8 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
     overshoot = max_overshoot_deg(q, joint_ranges)
     peak = float(np.abs(series["actuator_vel"]).max())
     metrics.update(e5_near_limit_share=near, e5_max_overshoot_deg=overshoot, e5_peak_speed_radps=peak)
+    if "actuator_torque" in series:
+        metrics["e5_driven_peak_speed_radps"] = driven_peak_speed(series["actuator_vel"], series["actuator_torque"])
     if overshoot > cfg.e5_beyond_deg or peak >= cfg.e5_fast_radps:
         e5 = 1
     elif near <= cfg.e5_near_share and peak < cfg.e5_gradual_radps:

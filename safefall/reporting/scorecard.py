@@ -4,7 +4,8 @@ A reviewer reads a controller on all of these at once, across seeds, not on the 
 the nine test cases at 1 kHz (head hits, the fastest head impact, torso/waist force against the
 baseline's), the validation falls (the selected checkpoint's head-hit rate and the last one's:
 learning that holds), the computed rubric E1-E6 averaged over the nine cases, and realism (the
-largest excursion past a range end and the peak actuated joint speed, beside the baseline's).
+largest excursion past a range end and the peak actuated joint speed, beside the baseline's, and
+the peak speed while a motor drives its joint, held to the motor envelope's no-load speed).
 
 It reads what a training run writes (``results.json`` with its baseline, ``curve.json``): a run
 directory or a shipped controller folder. The bar of issue "Controllers v2" (the thesis's chapter
@@ -39,11 +40,32 @@ BARS: dict[str, dict[str, float]] = {
 HEAD_VELOCITY_BAR_MPS = 3.5
 OVERSHOOT_BAR_DEG = 2.0
 HOLD_BAR = 0.05
+#: "Peak actuated joint speed within the motor envelope": while a motor does positive work on its
+#: joint, the joint may not be faster than the motor's no-load speed (the run's
+#: ``env.motor.no_load_speed_radps``, 10 rad/s by default) by more than this fraction. Evaluation
+#: runs one physics step per sample, so the speed is the one the envelope saw; the tolerance covers
+#: evaluations with ``task.substeps`` > 1, whose samples lie steps apart.
+DRIVEN_SPEED_TOLERANCE = 0.05
+DEFAULT_NO_LOAD_SPEED_RADPS = 10.0
 
 
 def _peak(cases: dict[str, Any], metric: str) -> float | None:
-    values = [c["rubric"]["metrics"][metric] for c in cases.values() if "rubric" in c]
+    """The largest ``metric`` over the cases (None where no case has it: results.json written
+    before the metric existed)."""
+    values = [c["rubric"]["metrics"][metric] for c in cases.values() if metric in c.get("rubric", {}).get("metrics", {})]
     return float(max(values)) if values else None
+
+
+def _no_load_speed(folder: Path) -> float:
+    """The motors' no-load speed of the run (``env.motor.no_load_speed_radps`` in the config.yaml
+    beside results.json); the default where the folder has no config."""
+    path = folder / "config.yaml"
+    if not path.is_file():
+        return DEFAULT_NO_LOAD_SPEED_RADPS
+    from omegaconf import OmegaConf
+
+    value = OmegaConf.select(OmegaConf.load(path), "env.motor.no_load_speed_radps")
+    return float(value) if value is not None else DEFAULT_NO_LOAD_SPEED_RADPS
 
 
 def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
@@ -60,6 +82,8 @@ def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base
         "max_overshoot_deg": _peak(cases, "e5_max_overshoot_deg"),
         "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
         "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
+        "driven_peak_speed_radps": _peak(cases, "e5_driven_peak_speed_radps"),
+        "no_load_speed_radps": DEFAULT_NO_LOAD_SPEED_RADPS,
         "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
         "wall_clock_min": None,
     }
@@ -78,6 +102,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
     card = _card(str(folder), r["direction"], r["controller"], cases, base)
+    card["no_load_speed_radps"] = _no_load_speed(folder)
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -97,6 +122,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
             if own:
                 sub = _card(str(folder), d, r["controller"], own, {n: c for n, c in base.items() if n in own})
                 sub["part"] = d
+                sub["no_load_speed_radps"] = card["no_load_speed_radps"]
                 sub["misses"] = misses(sub)
                 card["by_direction"][d] = sub
     return card
@@ -125,6 +151,9 @@ def misses(card: dict[str, Any]) -> list[str]:
             out.append(e)
     if card["max_overshoot_deg"] is not None and card["max_overshoot_deg"] > OVERSHOOT_BAR_DEG:
         out.append("max_overshoot_deg")
+    driven = card.get("driven_peak_speed_radps")
+    if driven is not None and driven > card["no_load_speed_radps"] * (1.0 + DRIVEN_SPEED_TOLERANCE):
+        out.append("driven_peak_speed_radps")
     return out
 
 
@@ -132,7 +161,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
     """One row per run; ``*`` after a value that misses the bar."""
     f = lambda x, fmt: "-" if x is None else fmt.format(x)  # noqa: E731
     header = ["run", "dir", "head hits", "max head v", "torso/waist > base", "val. selected (steps)", "val. last",
-              *CRITERIA, "overshoot deg", "peak speed (base) rad/s", "steps", "min"]
+              *CRITERIA, "overshoot deg", "peak speed (base) rad/s", "driven speed rad/s", "steps", "min"]
     rows = []
     for c in [row for card in cards for row in (card, *card.get("by_direction", {}).values())]:
         m = set(c["misses"])
@@ -148,6 +177,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
             *[f(rub.get(e), "{:.2f}") + star(e) for e in CRITERIA],
             f(c["max_overshoot_deg"], "{:.1f}") + star("max_overshoot_deg"),
             f"{f(c['peak_joint_speed_radps'], '{:.1f}')} ({f(c['baseline_peak_joint_speed_radps'], '{:.1f}')})",
+            f(c.get("driven_peak_speed_radps"), "{:.1f}") + star("driven_peak_speed_radps"),
             f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}"),
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
