@@ -12,12 +12,15 @@ from conftest import ROOT
 
 def test_the_shipped_backward_controller_scores_as_its_files_say():
     """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
-    torso/waist contact, validation 0.133 at its last checkpoint, E4 1.8 below the thesis's 3.0."""
+    torso/waist contact, validation 0.023 (6 of 256) at its last checkpoint, within the bar's
+    0.05, the motors driving their joints at no more than the 10 rad/s no-load speed, and E4 1.3
+    below the thesis's 3.0."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
-    assert card["validation_selected"] == pytest.approx(0.1328125) == card["validation_last"]
-    assert card["misses"] == ["validation_selected", "E4"]
-    assert "0.133* (226,400)" in format_scorecards([card])
+    assert card["validation_selected"] == pytest.approx(6 / 256) == card["validation_last"]
+    assert 9.0 < card["driven_peak_speed_radps"] <= card["no_load_speed_radps"] == 10.0
+    assert card["misses"] == ["E4"]
+    assert "0.023 (761,600)" in format_scorecards([card])
 
 
 def test_a_collapse_after_selection_is_a_miss(tmp_path):
@@ -29,15 +32,33 @@ def test_a_collapse_after_selection_is_a_miss(tmp_path):
     assert "validation_last" in scorecard(run)["misses"]
 
 
+def _with_validation(run, rate):
+    curve = json.loads((run / "curve.json").read_text())
+    for point in curve["curve"]:
+        point["validation_head_hit_rate"] = rate
+    curve["selected"]["validation_head_hit_rate"] = rate
+    (run / "curve.json").write_text(json.dumps(curve))
+
+
 def test_a_fix_on_the_files_clears_the_miss(tmp_path):
     run = tmp_path / "run"
     shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
-    curve = json.loads((run / "curve.json").read_text())
-    for point in curve["curve"]:
-        point["validation_head_hit_rate"] = 0.04
-    curve["selected"]["validation_head_hit_rate"] = 0.04
-    (run / "curve.json").write_text(json.dumps(curve))
-    assert scorecard(run)["misses"] == ["E4"]  # 0.04 is within the backward bar (0.05)
+    _with_validation(run, 0.06)
+    assert scorecard(run)["misses"] == ["validation_selected", "E4"]  # 0.06 is above the backward bar (0.05)
+    _with_validation(run, 0.04)
+    assert scorecard(run)["misses"] == ["E4"]
+
+
+def test_a_motor_driven_past_its_no_load_speed_is_a_miss(tmp_path):
+    """The realism bar reads the run's own motor: the shipped backward controller's 10 rad/s
+    drive is within a 10 rad/s motor's envelope and outside an 8 rad/s one's."""
+    run = tmp_path / "run"
+    shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
+    assert "driven_peak_speed_radps" not in scorecard(run)["misses"]
+    config = (run / "config.yaml").read_text()
+    assert "no_load_speed_radps: 10.0" in config
+    (run / "config.yaml").write_text(config.replace("no_load_speed_radps: 10.0", "no_load_speed_radps: 8.0"))
+    assert "driven_peak_speed_radps" in scorecard(run)["misses"]
 
 
 def test_a_folder_without_results_is_refused_naming_what_writes_them(tmp_path, capsys):

@@ -274,12 +274,14 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
-def test_fast_backward_preset_is_the_textbook_learner_on_the_thesis_task(make_cfg):
-    """preset=fast direction=backward (controllers/backward): the throughput levers and the textbook
-    SAC v2 learner of issue 16; the reward, the falls and the rewriting stay the thesis's."""
-    fast, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("direction=backward")
-    assert fast.train.time_limit_min == 55 and fast.env.num_envs * fast.train.updates_per_step == 1
-    assert (fast.agent.version, fast.agent.lr, fast.agent.critic_lr, fast.agent.buffer_size) == ("v2", 3e-4, 1e-3, 1_000_000)
+def test_fast_backward_preset_is_the_forward_learner_on_the_thesis_task(make_cfg):
+    """preset=fast direction=backward (controllers/backward): forward's learner (the textbook SAC v2
+    of issue 16 with the hand-written update, 8 falls, 2 x 128, the policy average) and its
+    training budget; the reward (no torso-tilt cost), the falls and the rewriting stay the thesis's."""
+    fast, forward, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("preset=fast"), make_cfg("direction=backward")
+    assert fast.agent == forward.agent and fast.train == forward.train
+    assert fast.train.time_limit_min == 55 and fast.env.num_envs == 8 and fast.train.updates_per_step == 0.25
+    assert (fast.agent.version, fast.agent.loss, fast.agent.buffer_size) == ("v2", "manual", 1_000_000)
     assert thesis.agent.version == "v1" and thesis.agent.buffer_size == 20000
     for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
         assert fast.agent[key] == thesis.agent[key], key

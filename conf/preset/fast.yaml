@@ -5,7 +5,7 @@
 # 1-core update (~19 ms) is spent on four times as much fresh data. 50 minutes of wall-clock per
 # controller, two controllers side by side (threads=1 each), validated every 40,000 steps.
 # Each direction adds its own part: conf/preset_direction/fast_forward.yaml (controllers/forward) and
-# fast_backward.yaml (controllers/backward: the textbook SAC v2 learner, 55 minutes).
+# fast_backward.yaml (controllers/backward: forward's learner without its torso-tilt cost, 55 minutes).
 agent:
   hidden_units: 256
   batch_size: 256

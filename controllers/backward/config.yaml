@@ -1,6 +1,6 @@
 env:
   kind: fall
-  num_envs: 4
+  num_envs: 8
   control_hz: 100.0
   substeps: 2
   episode_s: 2.0
@@ -65,6 +65,7 @@ env:
     actuation: 0.005
     head_height_m: 0.3
     upright: 0.0
+    head_contact: 0.0
 direction:
   name: backward
   min_entropy: -0.5
@@ -80,12 +81,13 @@ task:
   series_hz: 100.0
 agent:
   hidden_layers: 2
-  hidden_units: 256
+  hidden_units: 128
   version: v2
   lr: 0.0003
   critic_lr: 0.001
   alpha_lr: 0.0003
   alpha_init: 1.0
+  alpha_scale: per_actuator
   gamma: 0.99
   tau: 0.01
   buffer_size: 1000000
@@ -93,10 +95,13 @@ agent:
   rewrite: true
   rewrite_lambda: 0.98
   rewrite_horizon: 20
+  n_step: 1
   input_scaled_init: true
-  loss: fused
+  normalise_inputs: false
+  loss: manual
+  update_order: joint
   compile: false
-  policy_average_tau: 0.0
+  policy_average_tau: 5.0e-05
   critic_layer_norm: false
   caps_temporal: 0.0
   caps_spatial: 0.0
@@ -116,6 +121,8 @@ train:
   validation_hz: null
   validation_seed: 20240
   eval_episodes: 10
+  demos: null
+  demo_fraction: 0.5
   probe_cache_dir: null
   progress: false
 wandb:
@@ -124,7 +131,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 0
+seed: 1
 device: cpu
 threads: 1
 resume: false
