@@ -184,8 +184,8 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
                joint_ranges: np.ndarray, arms_side_head_hit: bool, cfg: RubricConfig = RubricConfig()) -> dict:
     """E1-E6 of one fall. ``series`` holds full-rate arrays ``t`` [T], ``actuator_pos``,
     ``actuator_vel`` [T, 8], ``part_heights`` [T, 12], ``torso_velocity`` [T, 3], and where
-    recorded ``actuator_torque`` [T, 8] (for the driven peak speed); ``joint_ranges`` is [8, 2] in radians (``Humanoid.actuated_ranges``); ``case`` is the fall's
-    results.json entry."""
+    recorded ``actuator_torque`` [T, 8] (for the driven peak speed); ``joint_ranges`` is [8, 2]
+    in radians (``Humanoid.actuated_ranges``); ``case`` is the fall's results.json entry."""
     t = series["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     t_contact = _first_contact(first_contact_s)

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from safefall.reporting.evaluate import summary
 from safefall.reporting.tables import format_rows, run_label
@@ -43,8 +44,8 @@ HOLD_BAR = 0.05
 #: "Peak actuated joint speed within the motor envelope": while a motor does positive work on its
 #: joint, the joint may not be faster than the motor's no-load speed (the run's
 #: ``env.motor.no_load_speed_radps``, 10 rad/s by default) by more than this fraction. Evaluation
-#: runs one physics step per sample, so the speed is the one the envelope saw; the tolerance covers
-#: evaluations with ``task.substeps`` > 1, whose samples lie steps apart.
+#: runs one physics step per sample, so the speed is the one the envelope saw; the tolerance is a
+#: margin for evaluations with ``task.substeps`` > 1, whose samples lie several physics steps apart.
 DRIVEN_SPEED_TOLERANCE = 0.05
 DEFAULT_NO_LOAD_SPEED_RADPS = 10.0
 
@@ -62,8 +63,6 @@ def _no_load_speed(folder: Path) -> float:
     path = folder / "config.yaml"
     if not path.is_file():
         return DEFAULT_NO_LOAD_SPEED_RADPS
-    from omegaconf import OmegaConf
-
     value = OmegaConf.select(OmegaConf.load(path), "env.motor.no_load_speed_radps")
     return float(value) if value is not None else DEFAULT_NO_LOAD_SPEED_RADPS
 
