@@ -33,10 +33,16 @@ def test_results_have_the_documented_keys(make_cfg):
     assert "T_AB" in format_table(results)
 
 
-def test_locked_baseline_hits_its_head_in_a_forward_t0_fall(make_cfg, tmp_path):
+def _t0_file(tmp_path):
+    """A cases file holding the forward T0 fall alone (section 4.2's first case)."""
     falls = tmp_path / "t0.yaml"
     falls.write_text("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
                      " mass_kg: 80, arms: mid}\n")
+    return falls
+
+
+def test_locked_baseline_hits_its_head_in_a_forward_t0_fall(make_cfg, tmp_path):
+    falls = _t0_file(tmp_path)
     results = evaluate(make_cfg("controller=locked", f"cases={falls}", "env.episode_s=1.0"))
     head = results["cases"]["T0"]["bodies"]["head"]
     assert head["hit"] and head["impact_velocity_mps"] > 2.5
@@ -118,9 +124,7 @@ def test_the_motor_envelope_bounds_the_driven_joint_speed(make_cfg, tmp_path, en
     the envelope, and far past it with the thesis's ideal torque source."""
     from safefall.reporting.evaluate import Controller
 
-    falls = tmp_path / "t0.yaml"
-    falls.write_text("- {name: T0, direction_deg: 0, tilt_deg: 10, velocity_mps: 0.4, angular_velocity_radps: 0.8,"
-                     " mass_kg: 80, arms: mid}\n")
+    falls = _t0_file(tmp_path)
     cfg = make_cfg("controller=freed", f"cases={falls}", "env.episode_s=0.6", f"env.motor.envelope={envelope}",
                    "baseline=null")
     full = Controller("full", "motors", lambda td: td.set("action", -torch.ones(*td["observation"].shape[:-1], 8)))

@@ -23,9 +23,15 @@ def test_the_shipped_backward_controller_scores_as_its_files_say():
     assert "0.023 (761,600)" in format_scorecards([card])
 
 
-def test_a_collapse_after_selection_is_a_miss(tmp_path):
+def _backward_copy(tmp_path):
+    """The shipped backward controller's scored files, to edit."""
     run = tmp_path / "run"
     shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
+    return run
+
+
+def test_a_collapse_after_selection_is_a_miss(tmp_path):
+    run = _backward_copy(tmp_path)
     curve = json.loads((run / "curve.json").read_text())
     curve["curve"].append({**curve["curve"][-1], "validation_head_hit_rate": 0.7})
     (run / "curve.json").write_text(json.dumps(curve))
@@ -41,8 +47,7 @@ def _with_validation(run, rate):
 
 
 def test_a_fix_on_the_files_clears_the_miss(tmp_path):
-    run = tmp_path / "run"
-    shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
+    run = _backward_copy(tmp_path)
     _with_validation(run, 0.06)
     assert scorecard(run)["misses"] == ["validation_selected", "E4"]  # 0.06 is above the backward bar (0.05)
     _with_validation(run, 0.04)
@@ -52,8 +57,7 @@ def test_a_fix_on_the_files_clears_the_miss(tmp_path):
 def test_a_motor_driven_past_its_no_load_speed_is_a_miss(tmp_path):
     """The realism bar reads the run's own motor: the shipped backward controller's 10 rad/s
     drive is within a 10 rad/s motor's envelope and outside an 8 rad/s one's."""
-    run = tmp_path / "run"
-    shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
+    run = _backward_copy(tmp_path)
     assert "driven_peak_speed_radps" not in scorecard(run)["misses"]
     config = (run / "config.yaml").read_text()
     assert "no_load_speed_radps: 10.0" in config

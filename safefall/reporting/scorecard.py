@@ -24,8 +24,11 @@ from typing import Any, Sequence
 import numpy as np
 from omegaconf import OmegaConf
 
+from safefall.config import load_run_config
+
 from safefall.reporting.evaluate import summary
 from safefall.reporting.tables import format_rows, run_label
+from safefall.simulation.actuation import MotorConfig
 from safefall.simulation.falls import DIRECTIONS
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
@@ -47,7 +50,6 @@ HOLD_BAR = 0.05
 #: runs one physics step per sample, so the speed is the one the envelope saw; the tolerance is a
 #: margin for evaluations with ``task.substeps`` > 1, whose samples lie several physics steps apart.
 DRIVEN_SPEED_TOLERANCE = 0.05
-DEFAULT_NO_LOAD_SPEED_RADPS = 10.0
 
 
 def _peak(cases: dict[str, Any], metric: str) -> float | None:
@@ -58,16 +60,15 @@ def _peak(cases: dict[str, Any], metric: str) -> float | None:
 
 
 def _no_load_speed(folder: Path) -> float:
-    """The motors' no-load speed of the run (``env.motor.no_load_speed_radps`` in the config.yaml
-    beside results.json); the default where the folder has no config."""
+    """The motors' no-load speed of the run (``env.motor.no_load_speed_radps`` of the config.yaml
+    beside results.json, on today's schema); the default motor's where the folder has no config."""
     path = folder / "config.yaml"
-    if not path.is_file():
-        return DEFAULT_NO_LOAD_SPEED_RADPS
-    value = OmegaConf.select(OmegaConf.load(path), "env.motor.no_load_speed_radps")
-    return float(value) if value is not None else DEFAULT_NO_LOAD_SPEED_RADPS
+    value = OmegaConf.select(load_run_config(path), "env.motor.no_load_speed_radps") if path.is_file() else None
+    return float(MotorConfig().no_load_speed_radps if value is None else value)
 
 
-def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base: dict[str, Any],
+          no_load_speed: float) -> dict[str, Any]:
     """A scorecard from test cases alone; the validation and training fields are filled by the caller."""
     force = lambda c: c["categories"]["torso_waist"]["max_force_N"]  # noqa: E731
     counts = summary(cases)
@@ -82,7 +83,7 @@ def _card(run: str, direction: str, controller: str, cases: dict[str, Any], base
         "peak_joint_speed_radps": _peak(cases, "e5_peak_speed_radps"),
         "baseline_peak_joint_speed_radps": _peak(base, "e5_peak_speed_radps") if base else None,
         "driven_peak_speed_radps": _peak(cases, "e5_driven_peak_speed_radps"),
-        "no_load_speed_radps": DEFAULT_NO_LOAD_SPEED_RADPS,
+        "no_load_speed_radps": no_load_speed,
         "validation_selected": None, "validation_last": None, "selected_steps": None, "steps": None,
         "wall_clock_min": None,
     }
@@ -100,8 +101,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"{folder}: no results.json (a training run or task=evaluate writes one)")
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
-    card = _card(str(folder), r["direction"], r["controller"], cases, base)
-    card["no_load_speed_radps"] = _no_load_speed(folder)
+    card = _card(str(folder), r["direction"], r["controller"], cases, base, _no_load_speed(folder))
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -119,9 +119,9 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         for d in DIRECTIONS:
             own = {n: c for n, c in cases.items() if n.startswith(f"{d}_")}
             if own:
-                sub = _card(str(folder), d, r["controller"], own, {n: c for n, c in base.items() if n in own})
+                sub = _card(str(folder), d, r["controller"], own, {n: c for n, c in base.items() if n in own},
+                            card["no_load_speed_radps"])
                 sub["part"] = d
-                sub["no_load_speed_radps"] = card["no_load_speed_radps"]
                 sub["misses"] = misses(sub)
                 card["by_direction"][d] = sub
     return card
