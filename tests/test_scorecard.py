@@ -72,25 +72,30 @@ def test_a_folder_without_results_is_refused_naming_what_writes_them(tmp_path, c
 
 
 def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_path):
-    """Known answer: an `any` results.json made of the shipped forward and backward controllers'
-    cases scores, per direction, exactly as those controllers do on their own."""
+    """Known answer: an `any` results.json made of the forward and backward controllers' cases
+    scores, per direction, exactly as those cases do in a run of that direction. Backward's E2 is
+    set to 1 in both, so each side has a miss that the comparison must carry over."""
     run = tmp_path / "any"
     run.mkdir()
     merged: dict = {"direction": "any", "controller": "policy", "cases": {}, "baseline": {"cases": {}}}
+    own = {}
     for d in ("forward", "backward"):
         r = json.loads((ROOT / "controllers" / d / "results.json").read_text())
+        if d == "backward":
+            for c in r["cases"].values():
+                c["rubric"]["E2"] = 1
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "results.json").write_text(json.dumps(r))
+        own[d] = scorecard(tmp_path / d)
         merged["cases"] |= {f"{d}_{n}": c for n, c in r["cases"].items()}
         merged["baseline"]["cases"] |= {f"{d}_{n}": c for n, c in r["baseline"]["cases"].items()}
     (run / "results.json").write_text(json.dumps(merged))
     card = scorecard(run)
-    own = {d: scorecard(ROOT / "controllers" / d) for d in ("forward", "backward")}
     hits = own["forward"]["head_hits"] + own["backward"]["head_hits"]
     assert (card["head_hits"], card["cases"], card["misses"]) == (hits, 18, [])  # `any` has no bar of its own
     for d in ("forward", "backward"):
         sub = card["by_direction"][d]
-        for key in ("head_hits", "cases", "max_head_impact_velocity_mps", "torso_waist_above_baseline", "rubric"):
+        for key in ("head_hits", "cases", "max_head_impact_velocity_mps", "torso_waist_above_baseline", "rubric", "misses"):
             assert sub[key] == own[d][key], (d, key)
-        # the same misses on the cases; the merged run has no training curve, so no validation misses
-        assert sub["misses"] == [m for m in own[d]["misses"] if not m.startswith("validation")], d
-    assert card["by_direction"]["forward"]["misses"]  # the shipped forward controller misses part of its bar
+    assert "E2" in card["by_direction"]["backward"]["misses"]
     assert "any [forward]" in format_scorecards([card])
