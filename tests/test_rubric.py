@@ -58,6 +58,16 @@ def test_a_20_hz_chatter_of_a_few_degrees_scores_e4_one():
     assert score(s)["E4"] == 1
 
 
+def test_the_jitter_is_placed_on_the_joint_that_shakes():
+    """Known answer: a right-knee chatter from 1.0 s to the end of the 2 s episode, judged from
+    1.0 s (after every impact's ringing), is 1.0 s of shaking on that joint and on no other."""
+    s = gradual_fall()
+    s["actuator_pos"][:, KNEE] += np.radians(3.0) * np.sin(2 * np.pi * 20 * T) * (T >= 1.0)
+    by_joint = score(s)["metrics"]["e4_shaking_s_by_joint"]
+    assert by_joint["knee_right"] == pytest.approx(1.0, abs=0.06)
+    assert sum(v for k, v in by_joint.items() if k != "knee_right") == 0.0
+
+
 def test_chatter_only_after_rest_scores_e4_two():
     s = gradual_fall()
     s["actuator_pos"][:, KNEE] += np.radians(3.0) * np.sin(2 * np.pi * 20 * T) * (T > 1.0)

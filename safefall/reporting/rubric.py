@@ -24,7 +24,9 @@ reader can see, and change, what "close to the ground" or "jitter" means.
   segment has jitter when it shakes for more than ``e4_share`` (25 %) of its judged time (and
   at least 0.1 s of it is judged). "During" the fall runs to rest, the first moment after the
   first non-foot contact when the torso moves slower than ``rest_speed_mps``; "after" is the
-  rest of the episode. No jitter in either: 3; none during: 2; otherwise 1 (Table 4.2).
+  rest of the episode. No jitter in either: 3; none during: 2; otherwise 1 (Table 4.2). Beside
+  it (not scored), ``e4_shaking_s_by_joint``: each actuated joint's judged shaking time, which
+  says where a controller's jitter is (the shipped backward controller's: mostly an ankle).
 * **E5 Realistic / natural fall.** From the actuated joints:
   - *forcing*: the largest excursion past any range end, ``e5_max_overshoot_deg``; more than
     ``e5_beyond_deg`` (2 deg) forces a joint into hyperextension or -flexion (with the model's
@@ -55,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from safefall.simulation.model import PART_NAMES
+from safefall.simulation.model import ACTUATED_JOINTS, PART_NAMES
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 
@@ -116,11 +118,18 @@ def high_frequency(q: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
     return q - smooth
 
 
+def joint_shaking(q: np.ndarray, dt: float, cfg: RubricConfig) -> np.ndarray:
+    """[T, J] bool: the moments each joint of ``q`` [T, J] (rad) shakes (E4, see the module docstring)."""
+    above = np.degrees(np.abs(high_frequency(q, dt, cfg.e4_cutoff_hz))) > cfg.e4_amplitude_deg
+    hold = max(1, int(round(0.5 / cfg.e4_cutoff_hz / dt)))
+    # hold each for half a period
+    return np.stack([np.convolve(above[:, j], np.ones(hold), mode="full")[:len(above)] > 0
+                     for j in range(q.shape[1])], axis=1) if q.size else above
+
+
 def shaking(q: np.ndarray, dt: float, cfg: RubricConfig) -> np.ndarray:
     """[T] bool: the moments any joint of ``q`` [T, J] (rad) shakes (E4, see the module docstring)."""
-    above = (np.degrees(np.abs(high_frequency(q, dt, cfg.e4_cutoff_hz))) > cfg.e4_amplitude_deg).any(axis=1)
-    hold = max(1, int(round(0.5 / cfg.e4_cutoff_hz / dt)))
-    return np.convolve(above, np.ones(hold), mode="full")[:len(above)] > 0  # hold each for half a period
+    return joint_shaking(q, dt, cfg).any(axis=1)
 
 
 def end_stop_arrivals(t: np.ndarray, q: np.ndarray, ranges: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -211,9 +220,13 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
 
     q = series["actuator_pos"]
     rest = _rest_index(t, speed, t_contact, cfg)
-    shake = shaking(q, dt, cfg)
+    by_joint = joint_shaking(q, dt, cfg)
+    shake = by_joint.any(axis=1)
     impacts = np.concatenate([first_contact_s, end_stop_arrivals(t, q, joint_ranges, np.radians(cfg.e4_end_stop_deg))])
     judged = ~ringing(t, impacts, cfg)
+    # where the jitter is (not scored): each actuated joint's judged shaking time over the episode
+    metrics["e4_shaking_s_by_joint"] = {name: float((by_joint[:, j] & judged).sum() * dt)
+                                        for j, name in enumerate(ACTUATED_JOINTS[:q.shape[1]])}
     enough = int(round(1.0 / cfg.e4_cutoff_hz / dt))
     during = jitter_share(shake[:rest], judged[:rest], enough)
     after = jitter_share(shake[rest:], judged[rest:], enough)
