@@ -38,7 +38,7 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 def test_terms_split_into_future_and_immediate_parts():
     assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
-    assert R.IMMEDIATE_TERMS == ("actuation", "upright")
+    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end")
 
 
 def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
@@ -81,8 +81,8 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
     assert (terms["actuation"] < 0).all()
     torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
-    assert (terms["upright"] == 0).all()  # off by default
-    torch.testing.assert_close(r["reward_immediate"], terms["actuation"] + terms["upright"])
+    assert (terms["upright"] == 0).all() and (terms["range_end"] == 0).all()  # off by default
+    torch.testing.assert_close(r["reward_immediate"], terms["actuation"] + terms["upright"] + terms["range_end"])
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
 
 
@@ -113,3 +113,41 @@ def test_head_contact_costs_nothing_in_a_fall_that_keeps_the_head_off_the_floor(
         td = env.step(td.set("action", torch.zeros(1, 8)))
         assert td["next", "reward_terms", "head_contact"].item() == 0.0
         td = td["next"]
+
+
+def test_a_joint_counts_at_a_range_end_it_moved_into_not_one_it_started_at():
+    """Known answer on one joint with range [-1, 1] rad: starting at -1 it is not counted there;
+    once it has left and come back it is; arriving at +1 it is counted at once."""
+    w = R.RewardWeights(range_end=0.01)
+    ranges = np.array([[-1.0, 1.0]])
+    left = np.zeros((1, 1, 2), dtype=bool)
+    _, left = R.at_range_end(np.array([[-1.0]]), ranges, left, w)  # the starting state
+    counted = []
+    for q in (-1.0, -0.5, -0.999, 0.0, 0.999):
+        at, left = R.at_range_end(np.array([[q]]), ranges, left, w)
+        counted.append(bool(at[0, 0]))
+    assert counted == [False, False, True, False, True]
+    np.testing.assert_allclose(R.range_end_cost(np.array([[True, False, True]]), w), [-0.02])
+
+
+def test_range_end_cost_charges_joints_a_full_command_drives_into_their_end_stops():
+    """A fall under a constant full command on every motor, the term on: nothing is charged on the
+    first step (no joint has had time to reach an end; the knee that starts at its extension end is
+    not counted), joints pressed at their ends are charged c_re each by the end, and the term is part
+    of the immediate (not rewritten) reward."""
+    c = 0.01
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, reward_weights=R.RewardWeights(range_end=c))
+    td = env.reset()
+    costs, immediate, rest = [], [], []
+    for _ in range(env.max_steps):
+        td = env.step(td.set("action", torch.ones(1, 8)))
+        nxt = td["next"]
+        costs.append(nxt["reward_terms", "range_end"].item())
+        immediate.append(nxt["reward_immediate"].item())
+        rest.append(nxt["reward_terms", "actuation"].item() + nxt["reward_terms", "upright"].item())
+        td = step_mdp(td)
+    counts = -np.array(costs) / c
+    assert costs[0] == 0.0
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-4)  # whole joints
+    assert 1 <= counts[-1] <= 8
+    np.testing.assert_allclose(immediate, np.add(costs, rest), atol=1e-6)

@@ -177,6 +177,7 @@ class FallEnv(EnvBase):
         self._p_prev = np.zeros(n)
         self._head_prev = np.zeros(n)
         self._head_hit_prev = np.zeros(n, dtype=bool)
+        self._left_start = np.zeros((n, len(ACTUATED_JOINTS), 2), dtype=bool)  # for the range-end term
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
@@ -290,6 +291,8 @@ class FallEnv(EnvBase):
         self._step_count[i] = 0
         self._p_prev[i] = h.weighted_com_height(d)
         self._head_prev[i] = h.head_height(d)
+        _, self._left_start[i] = R.at_range_end(d.qpos[h.actuated_qpos][None], h.actuated_ranges,
+                                                np.zeros((1, len(ACTUATED_JOINTS), 2), dtype=bool), self.weights)
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -391,6 +394,9 @@ class FallEnv(EnvBase):
         head = buf[:, lay["head_height"].start].copy()
         head_hit = self.impacts.hit[:, _HEAD].copy()  # the running record: False again after a reset
         w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
+        at_end, left_start = R.at_range_end(buf[:, lay["actuator_pos"]], self.humanoid.actuated_ranges, self._left_start, w)
+        if step:
+            self._left_start = left_start
         terms = {
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
@@ -398,6 +404,7 @@ class FallEnv(EnvBase):
             "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else zero,
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
+            "range_end": R.range_end_cost(at_end, w) if step else zero,
         }
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():

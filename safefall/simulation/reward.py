@@ -11,7 +11,12 @@ one-off cost at the head's first floor contact, the event the bar counts. Eq. 4.
 contact by its force, so a light touch costs little; a per-fall open-loop search with the
 thesis's reward as its objective (``python -m safefall.reporting.oracle --objective reward``)
 found its best rollout touching the head in falls where a head-safe one scored less. It is a
-future term, so Eq. 4.1 spreads it over the steps that led to it.
+future term, so Eq. 4.1 spreads it over the steps that led to it. A seventh, range end
+(``range_end``), is not in the thesis and is off by default: an immediate cost per actuated joint
+per step that a joint spends at a range end it moved into. The rubric's E4 and E5 read such joints
+(the shipped backward controller slams its ankles between their end stops at the motors' no-load
+speed, and holds its hips pressed at theirs), and an exoskeleton's hard stops are not meant to be
+driven into.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -22,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
-IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright")
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
@@ -38,6 +43,8 @@ class RewardWeights:
     head_height_m: float = 0.3  # c_h, height of the head's centre below which risk counts
     upright: float = 0.0  # c_u, torso-tilt cost per step (not in the thesis; 0 = off)
     head_contact: float = 0.0  # c_hc, cost once per fall at the head's first floor contact (not in the thesis; 0 = off)
+    range_end: float = 0.0  # c_re, cost per actuated joint per step at a range end it moved into (not in the thesis; 0 = off)
+    range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -73,3 +80,21 @@ def torso_tilt_cost(cos_tilt: np.ndarray, w: RewardWeights) -> np.ndarray:
     0 standing, -c_u lying flat, -2 c_u upside down; per control step, so a torso that ends the
     2-s episode prone over the knees costs about c_u per remaining step. Off (c_u = 0) by default."""
     return -w.upright * (1.0 - cos_tilt)
+
+
+def at_range_end(q: np.ndarray, ranges: np.ndarray, left_start: np.ndarray, w: RewardWeights) -> tuple[np.ndarray, np.ndarray]:
+    """Which joints of ``q`` [N, J] (rad) are within ``range_end_margin_deg`` of a range end of
+    ``ranges`` [J, 2] that they moved into, and the updated ``left_start`` [N, J, 2] (whether each
+    joint has left each end since the fall began). A joint that starts at an end (the knee, at its
+    -2 deg extension end, in every standing start) is not there by the policy's doing, so it counts
+    only once it has left that end and come back: the rubric's near-limit rule (E5)."""
+    m = np.radians(w.range_end_margin_deg)
+    at = np.stack([q < ranges[:, 0] + m, q > ranges[:, 1] - m], axis=-1)
+    left_start = left_start | ~at
+    return (at & left_start).any(axis=-1), left_start
+
+
+def range_end_cost(at_end: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_re * (number of actuated joints at a range end they moved into),
+    per control step; ``at_end`` [N, J] from :func:`at_range_end`. Off (c_re = 0) by default."""
+    return -w.range_end * at_end.sum(axis=-1)
