@@ -38,7 +38,7 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 def test_terms_split_into_future_and_immediate_parts():
     assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
-    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end")
+    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed")
 
 
 def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
@@ -81,8 +81,9 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
     assert (terms["actuation"] < 0).all()
     torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
-    assert (terms["upright"] == 0).all() and (terms["range_end"] == 0).all()  # off by default
-    torch.testing.assert_close(r["reward_immediate"], terms["actuation"] + terms["upright"] + terms["range_end"])
+    for t in ("upright", "range_end", "joint_speed"):
+        assert (terms[t] == 0).all(), t  # off by default
+    torch.testing.assert_close(r["reward_immediate"], sum(terms[t] for t in R.IMMEDIATE_TERMS))
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
 
 
@@ -144,10 +145,26 @@ def test_range_end_cost_charges_joints_a_full_command_drives_into_their_end_stop
         nxt = td["next"]
         costs.append(nxt["reward_terms", "range_end"].item())
         immediate.append(nxt["reward_immediate"].item())
-        rest.append(nxt["reward_terms", "actuation"].item() + nxt["reward_terms", "upright"].item())
+        rest.append(sum(nxt["reward_terms", t].item() for t in R.IMMEDIATE_TERMS if t != "range_end"))
         td = step_mdp(td)
     counts = -np.array(costs) / c
     assert costs[0] == 0.0
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-4)  # whole joints
     assert 1 <= counts[-1] <= 8
     np.testing.assert_allclose(immediate, np.add(costs, rest), atol=1e-6)
+
+
+def test_joint_speed_cost_is_c_js_times_the_squared_joint_speeds():
+    """Known answer, and a real fall: one joint at 10 rad/s costs c_js x 100; a freed fall (zero
+    command) is charged from the speeds its joints reach, as the env's observed speeds say."""
+    w = R.RewardWeights(joint_speed=1e-4)
+    np.testing.assert_allclose(R.joint_speed_cost(np.array([[10.0] + [0.0] * 7]), w), [-0.01])
+    env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, reward_weights=w)
+    td = env.reset()
+    for _ in range(env.max_steps // 2):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        nxt = td["next"]
+        expected = -1e-4 * float((nxt["actuator_vel"].double() ** 2).sum())
+        assert nxt["reward_terms", "joint_speed"].item() == pytest.approx(expected, rel=1e-4, abs=1e-9)
+        td = step_mdp(td)
+    assert nxt["reward_terms", "joint_speed"].item() < 0  # the joints move in a freed fall

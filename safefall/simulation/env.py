@@ -405,6 +405,7 @@ class FallEnv(EnvBase):
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": R.range_end_cost(at_end, w) if step else zero,
+            "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
         }
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():

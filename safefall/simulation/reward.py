@@ -13,10 +13,13 @@ thesis's reward as its objective (``python -m safefall.reporting.oracle --object
 found its best rollout touching the head in falls where a head-safe one scored less. It is a
 future term, so Eq. 4.1 spreads it over the steps that led to it. A seventh, range end
 (``range_end``), is not in the thesis and is off by default: an immediate cost per actuated joint
-per step that a joint spends at a range end it moved into. The rubric's E4 and E5 read such joints
-(the shipped backward controller slams its ankles between their end stops at the motors' no-load
-speed, and holds its hips pressed at theirs), and an exoskeleton's hard stops are not meant to be
-driven into.
+per step that a joint spends at a range end it moved into: an exoskeleton's hard stops are not
+meant to be driven into, and the rubric's E5 counts time near them. An eighth, joint speed
+(``joint_speed``), is not in the thesis and is off by default: an immediate cost on the actuated
+joints' squared speeds. The shipped backward controller swings its ankles back and forth over most
+of their +-50 deg at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it),
+often into the end stop, and holds its hips pressed at theirs: that is most of what E4 reads as
+jitter (``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
-IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end")
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
@@ -45,6 +48,7 @@ class RewardWeights:
     head_contact: float = 0.0  # c_hc, cost once per fall at the head's first floor contact (not in the thesis; 0 = off)
     range_end: float = 0.0  # c_re, cost per actuated joint per step at a range end it moved into (not in the thesis; 0 = off)
     range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
+    joint_speed: float = 0.0  # c_js, cost per (rad/s)^2 of each actuated joint's speed per step (not in the thesis; 0 = off)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -98,3 +102,10 @@ def range_end_cost(at_end: np.ndarray, w: RewardWeights) -> np.ndarray:
     """Not in the thesis: R = -c_re * (number of actuated joints at a range end they moved into),
     per control step; ``at_end`` [N, J] from :func:`at_range_end`. Off (c_re = 0) by default."""
     return -w.range_end * at_end.sum(axis=-1)
+
+
+def joint_speed_cost(qd: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_js sum_j qd_j^2 over the actuated joints' speeds (rad/s), per
+    control step: at c_js = 1e-4 one joint at the motors' 10 rad/s no-load speed costs 0.01 a
+    step, as much as Eq. 4.7 charges for two motors at full command. Off (c_js = 0) by default."""
+    return -w.joint_speed * np.sum(qd * qd, axis=-1)
