@@ -5,7 +5,8 @@
 # minute, and one policy for the whole circle has four directions' worth of falls to learn.
 # Validation draws its 256 falls over the full circle. The first two seeds (controllers/curves/any-v2/)
 # ran before forward's part moved to the manual update with 8 falls and 0.25 updates per step:
-# their configs are beside their curves.
+# their configs are beside their curves. Seed 0 of this configuration: controllers/curves/any-v2/e8-seed0/
+# (1,460,800 steps in 105 min; 0.39 of unseen uniform falls, locked 0.72).
 defaults:
   - fast_forward
   - _self_

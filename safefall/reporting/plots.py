@@ -190,7 +190,8 @@ def learning_curve_figure(curves: Sequence[tuple[str, list[dict]]], title: str |
     """Head-hit rate against environment steps (left) and wall-clock (right) of one or more runs.
 
     Per run (one colour): the mean action on the validation falls (solid; what selects the
-    shipped checkpoint, marked with a star), on the nine test cases (dashed, hits / 9) and the
+    shipped checkpoint, marked with a star), on the test cases (dashed, hits over the direction's
+    nine, or 36 for ``direction=any``) and the
     stochastic policy on its own training falls (dotted, rolling window)."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -199,8 +200,9 @@ def learning_curve_figure(curves: Sequence[tuple[str, list[dict]]], title: str |
         for ax, key, scale in ((axes[0], "env_steps", 1e-3), (axes[1], "wall_clock_s", 1 / 60)):
             x = np.array([r[key] for r in rows], float) * scale
             ax.plot(x, [r["validation_head_hit_rate"] for r in rows], "-", color=colour, label=f"{label}: validation falls")
+            cases = rows[-1]["test_cases"] if rows else 9
             ax.plot(x, [r["test_head_hits"] / r["test_cases"] for r in rows], "--", color=colour, alpha=0.8,
-                    label=f"{label}: nine test cases")
+                    label=f"{label}: {'nine' if cases == 9 else cases} test cases")
             train = [np.nan if r["train_head_hit_rate"] is None else r["train_head_hit_rate"] for r in rows]
             ax.plot(x, train, ":", color=colour, alpha=0.8, label=f"{label}: training falls (stochastic)")
             chosen = [i for i, r in enumerate(rows) if r.get("best")]
