@@ -121,14 +121,15 @@ def test_a_joint_counts_at_a_range_end_it_moved_into_not_one_it_started_at():
     once it has left and come back it is; arriving at +1 it is counted at once."""
     w = R.RewardWeights(range_end=0.01)
     ranges = np.array([[-1.0, 1.0]])
-    left = np.zeros((1, 1, 2), dtype=bool)
-    _, left = R.at_range_end(np.array([[-1.0]]), ranges, left, w)  # the starting state
+    left = ~R.range_ends_reached(np.array([[-1.0]]), ranges, w)  # the starting state, as the env keeps it
     counted = []
     for q in (-1.0, -0.5, -0.999, 0.0, 0.999):
-        at, left = R.at_range_end(np.array([[q]]), ranges, left, w)
-        counted.append(bool(at[0, 0]))
+        at = R.range_ends_reached(np.array([[q]]), ranges, w)
+        left |= ~at
+        counted.append(R.range_end_cost(at, left, w)[0] < 0)
     assert counted == [False, False, True, False, True]
-    np.testing.assert_allclose(R.range_end_cost(np.array([[True, False, True]]), w), [-0.02])
+    three = np.array([[[True, False], [False, False], [False, True]]])  # two of three joints at an end
+    np.testing.assert_allclose(R.range_end_cost(three, np.ones_like(three), w), [-0.02])
 
 
 def test_range_end_cost_charges_joints_a_full_command_drives_into_their_end_stops():

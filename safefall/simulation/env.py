@@ -291,8 +291,7 @@ class FallEnv(EnvBase):
         self._step_count[i] = 0
         self._p_prev[i] = h.weighted_com_height(d)
         self._head_prev[i] = h.head_height(d)
-        _, self._left_start[i] = R.at_range_end(d.qpos[h.actuated_qpos][None], h.actuated_ranges,
-                                                np.zeros((1, len(ACTUATED_JOINTS), 2), dtype=bool), self.weights)
+        self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -394,9 +393,11 @@ class FallEnv(EnvBase):
         head = buf[:, lay["head_height"].start].copy()
         head_hit = self.impacts.hit[:, _HEAD].copy()  # the running record: False again after a reset
         w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
-        at_end, left_start = R.at_range_end(buf[:, lay["actuator_pos"]], self.humanoid.actuated_ranges, self._left_start, w)
-        if step:
-            self._left_start = left_start
+        range_end = zero
+        if step and w.range_end > 0:  # off by default: nothing to track
+            at = R.range_ends_reached(buf[:, lay["actuator_pos"]], self.humanoid.actuated_ranges, w)
+            self._left_start |= ~at
+            range_end = R.range_end_cost(at, self._left_start, w)
         terms = {
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
@@ -404,7 +405,7 @@ class FallEnv(EnvBase):
             "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else zero,
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
-            "range_end": R.range_end_cost(at_end, w) if step else zero,
+            "range_end": range_end,
             "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
         }
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit

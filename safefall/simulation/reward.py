@@ -86,22 +86,22 @@ def torso_tilt_cost(cos_tilt: np.ndarray, w: RewardWeights) -> np.ndarray:
     return -w.upright * (1.0 - cos_tilt)
 
 
-def at_range_end(q: np.ndarray, ranges: np.ndarray, left_start: np.ndarray, w: RewardWeights) -> tuple[np.ndarray, np.ndarray]:
-    """Which joints of ``q`` [N, J] (rad) are within ``range_end_margin_deg`` of a range end of
-    ``ranges`` [J, 2] that they moved into, and the updated ``left_start`` [N, J, 2] (whether each
-    joint has left each end since the fall began). A joint that starts at an end (the knee, at its
-    -2 deg extension end, in every standing start) is not there by the policy's doing, so it counts
-    only once it has left that end and come back: the rubric's near-limit rule (E5)."""
+def range_ends_reached(q: np.ndarray, ranges: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """[..., J, 2] bool: whether each joint of ``q`` [..., J] (rad) is within
+    ``range_end_margin_deg`` of its lower / upper end of ``ranges`` [J, 2]."""
     m = np.radians(w.range_end_margin_deg)
-    at = np.stack([q < ranges[:, 0] + m, q > ranges[:, 1] - m], axis=-1)
-    left_start = left_start | ~at
-    return (at & left_start).any(axis=-1), left_start
+    return np.stack([q < ranges[:, 0] + m, q > ranges[:, 1] - m], axis=-1)
 
 
-def range_end_cost(at_end: np.ndarray, w: RewardWeights) -> np.ndarray:
+def range_end_cost(at: np.ndarray, left_start: np.ndarray, w: RewardWeights) -> np.ndarray:
     """Not in the thesis: R = -c_re * (number of actuated joints at a range end they moved into),
-    per control step; ``at_end`` [N, J] from :func:`at_range_end`. Off (c_re = 0) by default."""
-    return -w.range_end * at_end.sum(axis=-1)
+    per control step. ``at`` [N, J, 2] is :func:`range_ends_reached` now; ``left_start`` [N, J, 2]
+    whether each joint has been away from each end since the fall began (the env keeps it: not at
+    the end in the starting pose, or away from it since). A joint that starts at an end (the knee,
+    at its -2 deg extension end, in every standing start) is not there by the policy's doing, so it
+    counts only once it has left that end and come back: the rubric's near-limit rule (E5). Off
+    (c_re = 0) by default."""
+    return -w.range_end * (at & left_start).any(axis=-1).sum(axis=-1)
 
 
 def joint_speed_cost(qd: np.ndarray, w: RewardWeights) -> np.ndarray:
