@@ -32,11 +32,14 @@ from safefall.simulation.falls import test_cases as _test_cases
 PolicyLike = Callable[[TensorDictBase], TensorDictBase] | str | Path
 
 
-def env_config(**overrides: Any):
-    """The fall env's configuration (``EnvConfig``, the defaults of ``conf/env/fall.yaml``) with
-    overrides by dotted key or nested mapping, e.g. ``env_config(**{"falls.mass_kg": [60, 100]})``
-    or ``env_config(reward={"upright": 0.1})``; an unknown key is a clear error."""
+def env_config(base: Any = None, **overrides: Any):
+    """The fall env's configuration (``EnvConfig``, the defaults of ``conf/env/fall.yaml``, or
+    ``base``: e.g. a loaded controller's ``.env_config``) with overrides by dotted key or nested
+    mapping, e.g. ``env_config(**{"falls.mass_kg": [60, 100]})`` or
+    ``env_config(reward={"upright": 0.1})``; an unknown key is a clear error."""
     cfg = OmegaConf.structured(EnvConfig)
+    if base is not None:
+        cfg = OmegaConf.merge(cfg, base)
     for key, value in overrides.items():
         if "." in key:
             OmegaConf.update(cfg, key, value, merge=True)
@@ -46,15 +49,17 @@ def env_config(**overrides: Any):
 
 
 def make_env(direction: str = "forward", num_envs: int = 1, control_hz: float = 100.0, seed: int | None = None,
-             **overrides: Any) -> TransformedEnv:
+             env: Any = None, **overrides: Any) -> TransformedEnv:
     """The transformed env training uses: ``num_envs`` falls of ``direction`` drawn from the training
-    distribution (section 4.1.2, mass included), the 30 Hz action filter and the policy's 97 inputs
-    under ``"observation"``; each fall's total mass (kg) is also under ``"mass"`` [N, 1].
+    distribution (section 4.1.2, mass included), the action filter (30 Hz by default) and the
+    policy's 97 inputs under ``"observation"``; each fall's total mass (kg) is also under ``"mass"`` [N, 1].
 
     ``control_hz`` keeps the training physics step (5 ms) or a finer one (1 ms at 1 kHz, the test
-    rate). ``overrides`` are ``env.*`` keys (``env_config``)."""
+    rate). ``env`` is the configuration to start from instead of the defaults: pass a loaded
+    controller's ``.env_config`` to roll it out in the env it was trained in (the shipped backward
+    controller filters at the thesis's code's 4.8 Hz). ``overrides`` are ``env.*`` keys (``env_config``)."""
     check_direction(direction)
-    cfg = env_config(**overrides)
+    cfg = env_config(env, **overrides)
     return fall_env(cfg, fall_sampler(direction, cfg), num_envs=num_envs, control_hz=control_hz, seed=seed)
 
 
