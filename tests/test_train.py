@@ -277,7 +277,8 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
 def test_fast_backward_preset_is_the_forward_learner_on_the_thesis_task(make_cfg):
     """preset=fast direction=backward (controllers/backward): forward's learner (the textbook SAC v2
     of issue 16 with the hand-written update, 8 falls, 2 x 128, the policy average) and its
-    training budget; the reward (no torso-tilt cost), the falls and the rewriting stay the thesis's."""
+    training budget, and the thesis's code's 4.8 Hz action filter; the reward (no torso-tilt cost),
+    the falls and the rewriting stay the thesis's."""
     fast, forward, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("preset=fast"), make_cfg("direction=backward")
     assert fast.agent == forward.agent and fast.train == forward.train
     assert fast.train.time_limit_min == 55 and fast.env.num_envs == 8 and fast.train.updates_per_step == 0.25
@@ -286,6 +287,7 @@ def test_fast_backward_preset_is_the_forward_learner_on_the_thesis_task(make_cfg
     for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
         assert fast.agent[key] == thesis.agent[key], key
     assert fast.env.reward == thesis.env.reward and fast.env.falls == thesis.env.falls
+    assert fast.env.lowpass_cutoff_hz == 4.8 and thesis.env.lowpass_cutoff_hz == forward.env.lowpass_cutoff_hz == 30.0
 
 
 def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cfg):

@@ -10,7 +10,10 @@
 # learner without its torso-tilt cost. Measured over three seeds against the fused loss with four
 # falls and 2 x 256 networks: 0.06 / 0.02 / 0.05 against 0.13 / 0.19 / 0.20 on the 256 uniform
 # validation falls after 55 minutes, 0 of 9 test-case head hits in every seed (docs/experiments.md,
-# "Backward: the forward preset's learner").
+# "Backward: the forward preset's learner"). It filters the actions at the thesis's code's 4.8 Hz
+# (the text's 30 Hz is env/fall.yaml's default): over three seeds 0.027 / 0.031 / 0.027 on the
+# validation falls against 30 Hz's 0.062 / 0.023 / 0.051, judged E4 2.1 / 1.8 / 2.4 against
+# 1.7 / 1.3 / 2.0 (docs/experiments.md, "Backward: the 4.8 Hz filter, three seeds").
 agent:
   loss: manual            # the fused SAC objectives with hand-written gradients (safefall/learning/manual_sac.py)
   version: v2             # Haarnoja et al. 2018b: twin target Q-nets, no V (Table 1's v1: agent.version=v1)
@@ -23,3 +26,4 @@ train:
   time_limit_min: 55      # about 975,000 steps on this machine, two runs side by side
 env:
   num_envs: 8             # falls stepped together (preset/fast.yaml: 4)
+  lowpass_cutoff_hz: 4.8  # the action filter of the thesis's code (its text, section 4.1.2: 30 Hz)

@@ -4,7 +4,7 @@ env:
   control_hz: 100.0
   substeps: 2
   episode_s: 2.0
-  lowpass_cutoff_hz: 30.0
+  lowpass_cutoff_hz: 4.8
   randomise_mass: true
   input_noise: 0.0
   probe_steps: 100000
@@ -66,6 +66,9 @@ env:
     head_height_m: 0.3
     upright: 0.0
     head_contact: 0.0
+    range_end: 0.0
+    range_end_margin_deg: 1.0
+    joint_speed: 0.0
 direction:
   name: backward
   min_entropy: -0.5
@@ -131,7 +134,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 1
+seed: 2
 device: cpu
 threads: 1
 resume: false
