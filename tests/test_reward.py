@@ -38,7 +38,7 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 def test_terms_split_into_future_and_immediate_parts():
     assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
-    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed")
+    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed", "action_rate")
 
 
 def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
@@ -81,7 +81,7 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
     assert (terms["actuation"] < 0).all()
     torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
-    for t in ("upright", "range_end", "joint_speed"):
+    for t in ("upright", "range_end", "joint_speed", "action_rate"):
         assert (terms[t] == 0).all(), t  # off by default
     torch.testing.assert_close(r["reward_immediate"], sum(terms[t] for t in R.IMMEDIATE_TERMS))
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
@@ -169,3 +169,23 @@ def test_joint_speed_cost_is_c_js_times_the_squared_joint_speeds():
         assert nxt["reward_terms", "joint_speed"].item() == pytest.approx(expected, rel=1e-4, abs=1e-9)
         td = step_mdp(td)
     assert nxt["reward_terms", "joint_speed"].item() < 0  # the joints move in a freed fall
+
+
+def test_action_rate_cost_charges_each_change_of_the_motor_command():
+    """Known answer, and a real fall: a command held constant costs nothing after its first step
+    (which is compared with zero, the filter's reset state), a command that flips sign costs
+    c_ar x 8 x 2^2 on each step, and a new fall starts from zero again."""
+    w = R.RewardWeights(action_rate=0.05)
+    np.testing.assert_allclose(R.action_rate_cost(np.array([[1.0] + [0.0] * 7]), np.zeros((1, 8)), w), [-0.05])
+    env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, reward_weights=w)
+    td = env.reset()
+    costs = []
+    for sign in (0.5, 0.5, 0.5, 1.0, -1.0, 1.0):
+        td = env.step(td.set("action", torch.full((1, 8), sign)))
+        costs.append(td["next", "reward_terms", "action_rate"].item())
+        td = step_mdp(td)
+    np.testing.assert_allclose(costs, [-0.05 * 8 * 0.25, 0.0, 0.0, -0.05 * 8 * 0.25, -0.05 * 8 * 4, -0.05 * 8 * 4], rtol=1e-6)
+    td = env.reset()
+    td = env.step(td.set("action", torch.full((1, 8), 0.5)))
+    assert td["next", "reward_terms", "action_rate"].item() == pytest.approx(-0.05 * 8 * 0.25)
+

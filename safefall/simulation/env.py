@@ -178,6 +178,7 @@ class FallEnv(EnvBase):
         self._head_prev = np.zeros(n)
         self._head_hit_prev = np.zeros(n, dtype=bool)
         self._left_start = np.zeros((n, len(ACTUATED_JOINTS), 2), dtype=bool)  # for the range-end term
+        self._action_prev = np.zeros((n, len(ACTUATED_JOINTS)))  # for the action-rate term: the last command
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
@@ -292,6 +293,7 @@ class FallEnv(EnvBase):
         self._p_prev[i] = h.weighted_com_height(d)
         self._head_prev[i] = h.head_height(d)
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
+        self._action_prev[i] = 0.0  # the action filter's reset state
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -407,7 +409,10 @@ class FallEnv(EnvBase):
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
             "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
+            "action_rate": R.action_rate_cost(action, self._action_prev, w) if step and self.actuation == "motors" else zero,
         }
+        if step:
+            self._action_prev = action.copy()
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():
             buf[:, lay["reward_terms", k].start] = v

@@ -19,7 +19,12 @@ meant to be driven into, and the rubric's E5 counts time near them. An eighth, j
 joints' squared speeds. The shipped backward controller swings its ankles back and forth over most
 of their +-50 deg at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it),
 often into the end stop, and holds its hips pressed at theirs: that is most of what E4 reads as
-jitter (``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual.
+jitter (``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual. A ninth,
+action rate (``action_rate``), is not in the thesis and is off by default: an immediate cost on
+how much each motor command changes from one control step to the next, the usual smoothness cost
+of learned legged controllers and one of issue 17's candidates. It charges the command the motors
+receive (after the action filter), so it acts where E4 looks: the shipped backward controller's
+E4 misses come mostly from short twitches after the body has come to rest.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -30,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
-IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed")
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed", "action_rate")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
@@ -49,6 +54,7 @@ class RewardWeights:
     range_end: float = 0.0  # c_re, cost per actuated joint per step at a range end it moved into (not in the thesis; 0 = off)
     range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
     joint_speed: float = 0.0  # c_js, cost per (rad/s)^2 of each actuated joint's speed per step (not in the thesis; 0 = off)
+    action_rate: float = 0.0  # c_ar, cost per squared change of each motor command (in [-1, 1]) between control steps (not in the thesis; 0 = off)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -109,3 +115,13 @@ def joint_speed_cost(qd: np.ndarray, w: RewardWeights) -> np.ndarray:
     control step: at c_js = 1e-4 one joint at the motors' 10 rad/s no-load speed costs 0.01 a
     step, as much as Eq. 4.7 charges for two motors at full command. Off (c_js = 0) by default."""
     return -w.joint_speed * np.sum(qd * qd, axis=-1)
+
+
+def action_rate_cost(action: np.ndarray, action_prev: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_ar sum_j (a_j - a_j,prev)^2 over the motor commands [N, 8] (the
+    filtered ones, in [-1, 1]) of this control step and the last; the first step of a fall compares
+    with zero, the filter's reset state. At c_ar = 0.05 one motor swinging from -1 to +1 in a step
+    costs 0.2, about as much as Eq. 4.7 charges for all eight at full command for five steps.
+    Off (c_ar = 0) by default."""
+    d = action - action_prev
+    return -w.action_rate * np.sum(d * d, axis=-1)
