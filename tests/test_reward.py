@@ -188,4 +188,3 @@ def test_action_rate_cost_charges_each_change_of_the_motor_command():
     td = env.reset()
     td = env.step(td.set("action", torch.full((1, 8), 0.5)))
     assert td["next", "reward_terms", "action_rate"].item() == pytest.approx(-0.05 * 8 * 0.25)
-

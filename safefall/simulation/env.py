@@ -395,11 +395,14 @@ class FallEnv(EnvBase):
         head = buf[:, lay["head_height"].start].copy()
         head_hit = self.impacts.hit[:, _HEAD].copy()  # the running record: False again after a reset
         w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
-        range_end = zero
+        range_end = action_rate = zero
         if step and w.range_end > 0:  # off by default: nothing to track
             at = R.range_ends_reached(buf[:, lay["actuator_pos"]], self.humanoid.actuated_ranges, w)
             self._left_start |= ~at
             range_end = R.range_end_cost(at, self._left_start, w)
+        if step and w.action_rate > 0 and self.actuation == "motors":  # off by default: nothing to track
+            action_rate = R.action_rate_cost(action, self._action_prev, w)
+            self._action_prev[:] = action
         terms = {
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
@@ -409,10 +412,8 @@ class FallEnv(EnvBase):
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
             "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
-            "action_rate": R.action_rate_cost(action, self._action_prev, w) if step and self.actuation == "motors" else zero,
+            "action_rate": action_rate,
         }
-        if step:
-            self._action_prev = action.copy()
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():
             buf[:, lay["reward_terms", k].start] = v
