@@ -15,6 +15,11 @@ transformation applied when a finished episode enters the replay buffer
 step's reward, ``reward_future`` and ``reward_immediate``, so an agent's buffer can apply it;
 without it the env's reward is the unmodified sum of the two.
 
+``env`` is the configuration to start from instead of the defaults, as in :func:`safefall.make_env`:
+pass a loaded controller's ``.env_config`` to roll it out in the env it was trained in (the shipped
+backward controller filters at the thesis's code's 4.8 Hz, not 30 Hz). Keyword ``overrides`` are
+``env.*`` keys on top of it.
+
 ``reset(options={"fall": ...})`` runs a chosen fall instead of a sampled one: a ``FallSpec`` or a
 test-case name of the env's direction (``"T0"`` ... ``"T_AB"``).
 """
@@ -51,7 +56,8 @@ class _ChosenOrSampled:
 
 class ExoFallEnv(gymnasium.Env):
     """One safe fall: ``Box(-inf, inf, (97,))`` observations, ``Box(-1, 1, (8,))`` actions (the
-    normalised torques of the exoskeleton's eight leg joints, filtered at 30 Hz as in training).
+    normalised torques of the exoskeleton's eight leg joints, filtered as in training: 30 Hz by
+    default, ``env.lowpass_cutoff_hz`` of the configuration given).
 
     ``info`` after every step: ``reward_future``, ``reward_immediate``, ``reward_terms`` (each of
     Table 2's terms), ``head_hit``, ``impacts`` (per Table 2 part: ``hit``, ``impact_velocity_mps``,
@@ -60,7 +66,7 @@ class ExoFallEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, direction: str = "forward", control_hz: float = 100.0, render_mode: str | None = None,
-                 **overrides: Any):
+                 env: Any = None, **overrides: Any):
         from safefall.api import env_config, fall_env
         from safefall.config import fall_sampler
 
@@ -68,7 +74,7 @@ class ExoFallEnv(gymnasium.Env):
             raise ValueError(f"render_mode={render_mode!r} is not supported; valid choices: [None] "
                              "(films of a fall: python run.py task=render)")
         check_direction(direction)
-        cfg = env_config(**overrides)
+        cfg = env_config(env, **overrides)
         self.direction = direction
         self._source = _ChosenOrSampled(fall_sampler(direction, cfg))
         self._env = fall_env(cfg, self._source, num_envs=1, control_hz=control_hz, record_head_acceleration=False)

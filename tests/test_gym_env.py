@@ -63,3 +63,33 @@ def test_the_locked_baseline_hits_the_head_at_T0_where_a_policy_may_not():
         if terminated or truncated:
             break
     assert info["head_hit"] and min(head_terms) < 0
+
+
+def test_a_shipped_controller_runs_in_the_gym_env_it_was_trained_in():
+    """env=policy.env_config gives the Gym env the controller's configuration (the shipped backward
+    one filters at 4.8 Hz, the default 30 Hz), and its mean action on the Gym env's numpy inputs
+    keeps the head off the floor in T0, as its nine test cases at 1 kHz say."""
+    from pathlib import Path
+
+    import torch
+    from tensordict import TensorDict
+
+    from safefall.simulation.transforms import ActionLowPass
+
+    policy = safefall.load_controller(Path(__file__).resolve().parents[1] / "controllers" / "backward")
+    env = gymnasium.make("safefall/ExoFall-v0", direction="backward", env=policy.env_config)
+    default = gymnasium.make("safefall/ExoFall-v0", direction="backward")
+
+    def cutoff(e):
+        return [t for t in e.unwrapped._env.transform if isinstance(t, ActionLowPass)][0].cutoff_hz
+
+    assert cutoff(env) == 4.8 and cutoff(default) == 30.0
+    obs, _ = env.reset(options={"fall": "T0"})
+    while True:
+        with torch.no_grad():
+            action = policy(TensorDict({"observation": torch.as_tensor(obs)[None]}, [1]))["action"][0].numpy()
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert not info["head_hit"]
+    env.close(), default.close()
