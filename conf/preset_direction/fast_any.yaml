@@ -7,6 +7,8 @@
 # ran before forward's part moved to the manual update with 8 falls and 0.25 updates per step:
 # their configs are beside their curves. Seed 0 of this configuration: controllers/curves/any-v2/e8-seed0/
 # (1,460,800 steps in 105 min; 0.39 of unseen uniform falls, locked 0.72).
+# It keeps forward's 30 Hz action filter: backward's 4.8 Hz on seed 0 did worse (0.46 of unseen falls,
+# controllers/curves/any-v2/lowpass4.8-seed0/).
 defaults:
   - fast_forward
   - _self_
