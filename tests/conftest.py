@@ -15,6 +15,13 @@ ROOT = Path(__file__).resolve().parents[1]
 register_configs()
 
 
+def lowpass_cutoff_hz(env) -> float:
+    """The action filter's cut-off of a TorchRL fall env (``make_env``'s ``TransformedEnv``)."""
+    from safefall.simulation.transforms import ActionLowPass
+
+    return next(t for t in env.transform if isinstance(t, ActionLowPass)).cutoff_hz
+
+
 @pytest.fixture
 def make_cfg():
     """Compose the project's Hydra config with overrides, as run.py would."""

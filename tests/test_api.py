@@ -6,7 +6,7 @@ import torch
 import safefall
 from safefall.checkpoint import CheckpointError
 from safefall.reporting.evaluate import load_policy
-from conftest import ROOT
+from conftest import ROOT, lowpass_cutoff_hz
 
 
 def test_test_cases_are_the_nine_of_section_4_2():
@@ -34,15 +34,10 @@ def test_a_loaded_controller_acts_with_its_mean_action():
 def test_a_controller_is_rolled_out_in_the_env_it_was_trained_in():
     """make_env(env=policy.env_config) builds the controller's env: the shipped backward one filters
     its actions at 4.8 Hz (its config.yaml), the defaults at 30 Hz; overrides still apply on top."""
-    from safefall.simulation.transforms import ActionLowPass
-
-    def cutoff(env):
-        return [t for t in env.transform if isinstance(t, ActionLowPass)][0].cutoff_hz
-
     policy = safefall.load_controller(ROOT / "controllers" / "backward")
-    assert cutoff(safefall.make_env("backward", env=policy.env_config)) == 4.8
-    assert cutoff(safefall.make_env("backward")) == 30.0
-    assert cutoff(safefall.make_env("backward", env=policy.env_config, lowpass_cutoff_hz=10.0)) == 10.0
+    assert lowpass_cutoff_hz(safefall.make_env("backward", env=policy.env_config)) == 4.8
+    assert lowpass_cutoff_hz(safefall.make_env("backward")) == 30.0
+    assert lowpass_cutoff_hz(safefall.make_env("backward", env=policy.env_config, lowpass_cutoff_hz=10.0)) == 10.0
 
 
 def test_loading_a_missing_controller_is_a_clear_error(tmp_path):

@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import safefall  # noqa: F401  (registers the env)
+from conftest import ROOT, lowpass_cutoff_hz
 from safefall.simulation.model import PART_NAMES
 
 
@@ -69,21 +70,14 @@ def test_a_shipped_controller_runs_in_the_gym_env_it_was_trained_in():
     """env=policy.env_config gives the Gym env the controller's configuration (the shipped backward
     one filters at 4.8 Hz, the default 30 Hz), and its mean action on the Gym env's numpy inputs
     keeps the head off the floor in T0, as its nine test cases at 1 kHz say."""
-    from pathlib import Path
-
     import torch
     from tensordict import TensorDict
 
-    from safefall.simulation.transforms import ActionLowPass
-
-    policy = safefall.load_controller(Path(__file__).resolve().parents[1] / "controllers" / "backward")
+    policy = safefall.load_controller(ROOT / "controllers" / "backward")
     env = gymnasium.make("safefall/ExoFall-v0", direction="backward", env=policy.env_config)
     default = gymnasium.make("safefall/ExoFall-v0", direction="backward")
 
-    def cutoff(e):
-        return [t for t in e.unwrapped._env.transform if isinstance(t, ActionLowPass)][0].cutoff_hz
-
-    assert cutoff(env) == 4.8 and cutoff(default) == 30.0
+    assert lowpass_cutoff_hz(env.unwrapped._env) == 4.8 and lowpass_cutoff_hz(default.unwrapped._env) == 30.0
     obs, _ = env.reset(options={"fall": "T0"})
     while True:
         with torch.no_grad():
@@ -92,4 +86,5 @@ def test_a_shipped_controller_runs_in_the_gym_env_it_was_trained_in():
         if terminated or truncated:
             break
     assert not info["head_hit"]
-    env.close(), default.close()
+    env.close()
+    default.close()
