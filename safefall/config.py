@@ -132,6 +132,7 @@ class TrainConfig:
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
     demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle forward --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
     demo_fraction: float = 0.5  # share of every minibatch drawn from the demonstrations (RLPD's symmetric sampling)
+    init_from: Optional[str] = None  # not in the thesis: start the learner's weights (actor, critics, their targets, temperature, policy average, Adam state) from another run's last checkpoint (its run dir or checkpoints/last.pt); the replay buffer, step counts and validation record start fresh. A curriculum: train direction=forward, then direction=any from it. None = off
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
 
@@ -319,6 +320,12 @@ def validate(cfg: Any) -> None:
         if not Path(t.demos).is_file():
             raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
                               f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")
+    if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:
+        source = Path(t.init_from)
+        found = source / "checkpoints" / "last.pt" if source.is_dir() else source
+        if not found.is_file():
+            raise ConfigError(f"train.init_from={t.init_from}: no training checkpoint at {found} (give a run "
+                              "directory that holds checkpoints/last.pt, or the .pt file itself)")
     if t.validation_hz is not None:
         positive("train.validation_hz", t.validation_hz)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:

@@ -127,6 +127,39 @@ def test_resuming_with_another_learner_setting_is_a_clear_error_naming_it(make_c
     assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == 150  # nothing computed was lost
 
 
+def test_a_run_started_from_another_takes_its_learner_and_starts_its_own_record(make_cfg, tmp_path):
+    """train.init_from: a forward run's networks, average and Adam state start a direction=any run;
+    its step count, buffer and validation are its own (60 steps, all random: no update yet)."""
+    first, second = tmp_path / "forward", tmp_path / "any"
+    first.mkdir()
+    second.mkdir()
+    averaged = "agent.policy_average_tau=0.01"
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", averaged)), first)
+    train(make_cfg(*small(tmp_path, "direction=any", "train.steps=60", "train.evaluate_at_end=false", averaged,
+                          "agent.lr=1e-3", f"train.init_from={first}")), second)
+    was, now = load(first / "checkpoints" / "last.pt"), load(second / "checkpoints" / "last.pt")
+    assert all(torch.equal(was["loss"][k], now["loss"][k]) for k in was["loss"])
+    assert all(torch.equal(was["policy_average"][k], now["policy_average"][k]) for k in was["policy_average"])
+    assert now["state"]["frames"] == 60 and now["state"]["updates"] == 0 and len(now["state"]["curve"]) == 1
+    steps = {float(s["step"]) for s in now["optimizer"]["state"].values()}
+    assert steps == {float(was["state"]["updates"])}  # Adam's moments came along
+    assert now["optimizer"]["param_groups"][0]["lr"] == 1e-3  # but the rates are this run's
+
+
+def test_starting_from_a_learner_of_another_shape_is_a_clear_error(make_cfg, tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
+    with pytest.raises(CheckpointError, match=r"agent\.hidden_units"):
+        train(make_cfg(*small(tmp_path, "train.steps=40", "agent.hidden_units=16", f"train.init_from={first}")), second)
+
+
+def test_starting_from_a_run_without_a_checkpoint_is_refused_at_start_up(make_cfg, tmp_path):
+    with pytest.raises(ConfigError, match=r"train\.init_from=.*no training checkpoint"):
+        validate(make_cfg(f"train.init_from={tmp_path}"))
+
+
 def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_path):
     """agent.normalise_inputs is saved in policy.pt: evaluating the folder needs no override."""
     from safefall.reporting.evaluate import evaluate

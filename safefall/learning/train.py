@@ -108,6 +108,9 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     elif last.exists():
         raise ckpt.CheckpointError(f"{run_dir} already holds a checkpoint ({last}); pass resume=true to continue it "
                                    "or choose a new hydra.run.dir")
+    elif cfg.train.get("init_from"):
+        start_from(cfg.train.init_from, loss, optimizer, average, cfg.agent)
+        print(f"learner weights from {cfg.train.init_from}; replay buffer, step counts and validation start fresh")
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
     state["wandb_id"] = logger.run_id
@@ -413,6 +416,39 @@ def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
     base = getattr(env, "base_env", env)
     if rng.get("env") is not None and isinstance(getattr(base, "rng", None), np.random.Generator):
         base.rng.bit_generator.state = rng["env"]
+
+
+def init_checkpoint_path(source: str | Path) -> Path:
+    """``train.init_from`` as a checkpoint file: a run directory's ``checkpoints/last.pt`` or the file itself."""
+    path = Path(source)
+    return path / "checkpoints" / "last.pt" if path.is_dir() else path
+
+
+def start_from(source: str | Path, loss, optimizer, average: PolicyAverage, agent_cfg: Any) -> None:
+    """``train.init_from``: a new run that starts from another run's learner (not in the thesis).
+
+    The networks, their target copies, the temperature and the policy average are taken as they
+    were; Adam's moment estimates too, so the first updates are not the full-size steps of a fresh
+    Adam, but each parameter group keeps the learning rate this run's config names. Nothing else
+    carries over: the replay buffer, the step and update counts, the rng and the validation record
+    belong to the run that was, so this run's curve and selection are its own.
+    """
+    path = init_checkpoint_path(source)
+    saved = ckpt.load(path)
+    if saved.get("version") != 1 or "loss" not in saved:
+        raise ckpt.CheckpointError(f"train.init_from={source}: {path} is not a training checkpoint "
+                                   "(checkpoints/last.pt of a run); a shipped policy.pt holds the actor alone")
+    try:
+        loss.load_state_dict(saved["loss"])
+        average.load_state_dict(saved.get("policy_average"))
+    except (RuntimeError, ValueError) as e:
+        raise ckpt.CheckpointError(
+            f"train.init_from={source}: its learner does not fit this run's (agent.hidden_units, hidden_layers, "
+            f"version, policy_average_tau and the observation must match the run it came from): {e}") from None
+    lrs = [group["lr"] for group in optimizer.param_groups]
+    optimizer.load_state_dict(saved["optimizer"])
+    for group, lr in zip(optimizer.param_groups, lrs):
+        group["lr"] = lr
 
 
 def save_policy(path: Path, actor, input_scale: torch.Tensor, cfg: Any) -> None:
