@@ -127,6 +127,19 @@ def test_resuming_with_another_learner_setting_is_a_clear_error_naming_it(make_c
     assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == 150  # nothing computed was lost
 
 
+def test_a_seed_reproduces_a_training_run(make_cfg, tmp_path):
+    """Two runs of one command, validation included, end with the same weights to the bit."""
+    weights = []
+    for name in ("first", "second"):
+        run = tmp_path / name
+        run.mkdir()
+        train(make_cfg(*small(tmp_path, "seed=3", "agent.loss=manual", "train.steps=300",
+                              "train.validate_every_steps=150", "train.evaluate_at_end=false")), run)
+        weights.append(load(run / "checkpoints" / "last.pt")["loss"])
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
 def test_a_run_started_from_another_takes_its_learner_and_starts_its_own_record(make_cfg, tmp_path):
     """train.init_from: a forward run's networks, average and Adam state start a direction=any run;
     its step count, buffer and validation are its own (60 steps, all random: no update yet)."""
@@ -430,7 +443,7 @@ def test_the_buffer_holds_the_rewards_eq_4_1_rewrites_from_each_logged_episode(m
     built = keep_built("make_replay_buffer")
     run = tmp_path / "run"
     run.mkdir()
-    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=0")),
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=150")),
           run)
     buffer = built["make_replay_buffer"]
     data = buffer[: len(buffer)]

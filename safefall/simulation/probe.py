@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import random
 from pathlib import Path
 from typing import Any, Callable
 
@@ -70,7 +71,11 @@ def cache_key(parts: dict[str, Any]) -> str:
 
 def cached_input_scale(parts: dict[str, Any], measure: Callable[[], torch.Tensor],
                        cache_dir: str | Path | None = None) -> torch.Tensor:
-    """The cached probe result for ``parts``, measuring (and caching) it on a miss."""
+    """The cached probe result for ``parts``, measuring (and caching) it on a miss.
+
+    The measurement draws its random actions from torch's global generator; it runs on a fork of
+    that generator (and of Python's), so a run's random stream, and with it the run, is the same
+    whether the probe was cached or measured."""
     root = Path(cache_dir).expanduser() if cache_dir else Path.home() / ".cache" / "safefall"
     path = root / "probe" / f"{cache_key(parts)}.pt"
     if path.is_file():
@@ -78,6 +83,9 @@ def cached_input_scale(parts: dict[str, Any], measure: Callable[[], torch.Tensor
             return load(path)["max_abs"]
         except (CheckpointError, KeyError):
             pass  # a broken cache entry is measured again and replaced
-    scale = measure()
+    state = random.getstate()
+    with torch.random.fork_rng(devices=[]):
+        scale = measure()
+    random.setstate(state)
     save_atomic({"max_abs": scale, "parts": json.dumps(parts, sort_keys=True, default=str)}, path)
     return scale
