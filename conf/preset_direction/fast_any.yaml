@@ -9,6 +9,8 @@
 # (1,460,800 steps in 105 min; 0.39 of unseen uniform falls, locked 0.72).
 # It keeps forward's 30 Hz action filter: backward's 4.8 Hz on seed 0 did worse (0.46 of unseen falls,
 # controllers/curves/any-v2/lowpass4.8-seed0/).
+# Neither a head-contact cost (env.reward.head_contact=2: 0.37 of unseen falls, level) nor a
+# forward-then-any curriculum (train.init_from: 0.57) beat it on seed 0 (docs/experiments.md).
 defaults:
   - fast_forward
   - _self_
