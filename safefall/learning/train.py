@@ -438,15 +438,16 @@ def start_from(source: str | Path, loss, optimizer, average: PolicyAverage, agen
     if saved.get("version") != 1 or "loss" not in saved:
         raise ckpt.CheckpointError(f"train.init_from={source}: {path} is not a training checkpoint "
                                    "(checkpoints/last.pt of a run); a shipped policy.pt holds the actor alone")
+    lrs = [group["lr"] for group in optimizer.param_groups]
     try:
         loss.load_state_dict(saved["loss"])
         average.load_state_dict(saved.get("policy_average"))
-    except (RuntimeError, ValueError) as e:
+        optimizer.load_state_dict(saved["optimizer"])
+    except (RuntimeError, ValueError, KeyError) as e:
         raise ckpt.CheckpointError(
-            f"train.init_from={source}: its learner does not fit this run's (agent.hidden_units, hidden_layers, "
-            f"version, policy_average_tau and the observation must match the run it came from): {e}") from None
-    lrs = [group["lr"] for group in optimizer.param_groups]
-    optimizer.load_state_dict(saved["optimizer"])
+            f"train.init_from={source}: its learner does not fit this run's (agent.loss, agent.hidden_units, "
+            f"agent.hidden_layers, agent.version, agent.policy_average_tau and the observation must match the run it "
+            f"came from): {str(e).splitlines()[0][:200]}") from None
     for group, lr in zip(optimizer.param_groups, lrs):
         group["lr"] = lr
 
