@@ -55,6 +55,12 @@ def write_json_atomic(path: str | Path, data: Any) -> Path:
     return write_atomic(path, lambda tmp: Path(tmp).write_text(dumps(data)))
 
 
+def training_checkpoint(source: str | Path) -> Path:
+    """A run's training checkpoint: ``checkpoints/last.pt`` of a run directory, or the file given."""
+    path = Path(source)
+    return path / "checkpoints" / "last.pt" if path.is_dir() else path
+
+
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> Any:
     path = Path(path)
     if not path.is_file():

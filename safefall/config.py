@@ -14,6 +14,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from safefall.checkpoint import training_checkpoint
 from safefall.simulation.actuation import MotorConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
@@ -321,8 +322,7 @@ def validate(cfg: Any) -> None:
             raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
                               f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")
     if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:
-        source = Path(t.init_from)
-        found = source / "checkpoints" / "last.pt" if source.is_dir() else source
+        found = training_checkpoint(t.init_from)
         if not found.is_file():
             raise ConfigError(f"train.init_from={t.init_from}: no training checkpoint at {found} (give a run "
                               "directory that holds checkpoints/last.pt, or the .pt file itself)")

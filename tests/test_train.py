@@ -443,7 +443,7 @@ def test_the_buffer_holds_the_rewards_eq_4_1_rewrites_from_each_logged_episode(m
     built = keep_built("make_replay_buffer")
     run = tmp_path / "run"
     run.mkdir()
-    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=150")),
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", "train.validate_every_steps=0")),
           run)
     buffer = built["make_replay_buffer"]
     data = buffer[: len(buffer)]

@@ -95,7 +95,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     state = {"frames": 0, "updates": 0, "episodes": 0, "elapsed_s": 0.0, "wandb_id": None,
              "window": {"head_hit": [], "head_velocity": [], "return": []}, "curve": [], "best": None,
              "best_actor": None}
-    last = run_dir / "checkpoints" / "last.pt"
+    last = ckpt.training_checkpoint(run_dir)
     if cfg.resume:
         check_resume_config(run_dir / "config.yaml", cfg)
         saved = ckpt.load(last)
@@ -109,7 +109,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         raise ckpt.CheckpointError(f"{run_dir} already holds a checkpoint ({last}); pass resume=true to continue it "
                                    "or choose a new hydra.run.dir")
     elif cfg.train.get("init_from"):
-        start_from(cfg.train.init_from, loss, optimizer, average, cfg.agent)
+        start_from(cfg.train.init_from, loss, optimizer, average)
         print(f"learner weights from {cfg.train.init_from}; replay buffer, step counts and validation start fresh")
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
@@ -418,13 +418,7 @@ def _restore(saved: dict, loss, optimizer, buffer, env, state: dict) -> None:
         base.rng.bit_generator.state = rng["env"]
 
 
-def init_checkpoint_path(source: str | Path) -> Path:
-    """``train.init_from`` as a checkpoint file: a run directory's ``checkpoints/last.pt`` or the file itself."""
-    path = Path(source)
-    return path / "checkpoints" / "last.pt" if path.is_dir() else path
-
-
-def start_from(source: str | Path, loss, optimizer, average: PolicyAverage, agent_cfg: Any) -> None:
+def start_from(source: str | Path, loss, optimizer, average: PolicyAverage) -> None:
     """``train.init_from``: a new run that starts from another run's learner (not in the thesis).
 
     The networks, their target copies, the temperature and the policy average are taken as they
@@ -433,7 +427,7 @@ def start_from(source: str | Path, loss, optimizer, average: PolicyAverage, agen
     carries over: the replay buffer, the step and update counts, the rng and the validation record
     belong to the run that was, so this run's curve and selection are its own.
     """
-    path = init_checkpoint_path(source)
+    path = ckpt.training_checkpoint(source)
     saved = ckpt.load(path)
     if saved.get("version") != 1 or "loss" not in saved:
         raise ckpt.CheckpointError(f"train.init_from={source}: {path} is not a training checkpoint "
