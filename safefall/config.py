@@ -47,6 +47,7 @@ class EnvConfig:
     observe_arms: bool = False  # also give the policy the 9 upper-body joint angles (not in 4.1.4: the exo cannot sense them)
     actuation_delay_ms: float = 0.0  # command-to-motor delay, a whole number of physics steps (chapter 7's future work); 0 = off
     output_noise: float = 0.0  # Gaussian motor torque noise, fraction of peak torque (chapter 7's future work); 0 = off
+    hold_residual: float = 0.0  # not in the thesis: the motors add this fraction of the locked baseline's hold (controller.stiffness / damping about the initial pose) to the command, so the policy acts as a residual on locked and a zero action is locked within the motor envelope; 0 = off
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
@@ -385,6 +386,7 @@ def validate(cfg: Any) -> None:
             raise ConfigError(f"env.actuation_delay_ms={e.actuation_delay_ms} is not a whole number of {name}'s "
                               f"physics steps ({step_ms:g} ms); choose a multiple of {step_ms:g} ms")
     positive("env.output_noise", e.output_noise, strict=False)
+    positive("env.hold_residual", e.hold_residual, strict=False)
     positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
     for key in ("tilt_deg", "velocity_mps", "angular_velocity_radps", "mass_kg"):
         interval(f"env.falls.{key}", e.falls[key])

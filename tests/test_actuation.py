@@ -99,3 +99,30 @@ def test_motors_keep_the_envelope_in_a_fall():
         speeds.append(np.abs(td["next", "actuator_vel"][0].numpy()))
         td = td["next"]
     assert np.max(speeds) <= 10.0 + 1.0
+
+
+def _zero_action_angles(**env_kwargs) -> np.ndarray:
+    """Actuated joint angles (deg) over the first 0.5 s of left T0 (100 Hz) under a zero command."""
+    env = FallEnv(FixedFalls(test_cases("left")[:1]), 1, seed=0, **env_kwargs)
+    td = env.reset()
+    angles = []
+    for _ in range(50):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        angles.append(np.degrees(td["next", "actuator_pos"][0].numpy()))
+        td = td["next"]
+    return np.array(angles)
+
+
+def test_a_zero_action_on_the_hold_residual_moves_the_joints_as_locked_does():
+    """env.hold_residual=1: the motors add the locked baseline's spring-damper, so doing nothing is
+    the locked fall (within the envelope), and freed joints (no hold) are far from it."""
+    locked = _zero_action_angles(actuation="locked")
+    held = _zero_action_angles(hold_residual=1.0)
+    freed = _zero_action_angles()
+    assert np.abs(held - locked).mean() < 3.0  # deg; measured 1.5
+    assert np.abs(freed - locked).mean() > 3 * np.abs(held - locked).mean()  # measured 10.2
+
+
+def test_the_hold_residual_is_a_nonnegative_fraction():
+    with pytest.raises(ValueError, match="hold_residual"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, hold_residual=-1.0)

@@ -33,6 +33,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.actuation_delay_ms=-1", "env.actuation_delay_ms"),
     ("env.actuation_delay_ms=3", "env.actuation_delay_ms"),
     ("env.output_noise=-0.1", "env.output_noise"),
+    ("env.hold_residual=-1", "env.hold_residual"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
     ("device=tpu", "device"),
     ("agent.update_order=together", "agent.update_order"),

@@ -44,6 +44,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         motor=as_dataclass(MotorConfig, env_cfg.get("motor", {})),
         actuation_delay_ms=float(env_cfg.get("actuation_delay_ms", 0.0)),
         output_noise=float(env_cfg.get("output_noise", 0.0)),
+        hold_residual=float(env_cfg.get("hold_residual", 0.0)),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         record_head_acceleration=record_head_acceleration,

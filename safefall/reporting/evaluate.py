@@ -129,6 +129,8 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     With ``sums``, each fall's entry also holds ``episode_sums``: every reward term (section
     4.1.3) summed over the episode, and ``torso_tilt``, the sum of (1 - cos tilt) of the torso,
     whatever its reward weight: what the reward saw of the fall, for diagnosis."""
+    if controller.name == "freed" and env_cfg.get("hold_residual", 0.0):
+        env_cfg = OmegaConf.merge(env_cfg, {"hold_residual": 0.0})  # freed means no hold, whatever the run trained on
     env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,

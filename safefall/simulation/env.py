@@ -16,6 +16,11 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
   ``actuation="locked"``: the state of the art baseline, the motors removed and the actuated
   joints held at their initial pose by ``HOLD_STIFFNESS`` / ``HOLD_DAMPING`` (75 Nm/rad,
   2.5 Nms/rad, section 4.2); actions are ignored.
+* ``hold_residual`` (not in the thesis, 0 = off): the motors also produce that fraction of the
+  locked baseline's spring-damper about the initial pose, added to the agent's filtered command
+  before the motor model, so the action is a residual on the locked hold (residual policy
+  learning, Silver et al. 2018) and a zero action is the locked baseline within the motors'
+  torque-speed envelope.
 * The fall's total mass comes from its ``FallSpec`` (the sampler draws it, 4.1.2 item 4) and is
   set in one place, ``set_total_mass``; the ``mass`` observation is that total (kg), read back
   with ``mj_getTotalmass``.
@@ -119,6 +124,7 @@ class FallEnv(EnvBase):
         motor: MotorConfig | None = None,
         actuation_delay_ms: float = 0.0,
         output_noise: float = 0.0,
+        hold_residual: float = 0.0,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -137,6 +143,8 @@ class FallEnv(EnvBase):
             raise ValueError(f"unknown actuation {actuation!r}; valid choices: {list(ACTUATIONS)}")
         if output_noise < 0:
             raise ValueError(f"output_noise must be >= 0, got {output_noise}")
+        if hold_residual < 0:
+            raise ValueError(f"hold_residual (fraction of the locked hold the motors add) must be >= 0, got {hold_residual}")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.num_envs = n = int(num_envs)
         self.falls = falls
@@ -147,6 +155,7 @@ class FallEnv(EnvBase):
         self.actuation = actuation
         self.locked_stiffness = locked_stiffness
         self.locked_damping = locked_damping
+        self.hold_residual = float(hold_residual) if actuation == "motors" else 0.0
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
         self.physics = physics or PhysicsConfig()
@@ -316,7 +325,8 @@ class FallEnv(EnvBase):
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
-                d.ctrl[:] = self.motors.command(i, action, d.qvel[h.actuated_dof])
+                command = np.clip(action + self._hold_command(i, d), -1.0, 1.0) if self.hold_residual else action
+                d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
             approach = self._approach_speeds(m, d, contacts, parts, geoms, hit, buf[6:]) if len(contacts) else {}
@@ -339,6 +349,15 @@ class FallEnv(EnvBase):
                 f"with timestep {m.opt.timestep * 1e3:.2f} ms; fall: {spec.to_dict() if spec else None}. "
                 "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
         return peak
+
+    def _hold_command(self, i: int, d: mujoco.MjData) -> np.ndarray:
+        """``hold_residual`` x the locked baseline's torque about fall i's initial pose, as a
+        fraction of each motor's peak torque; the caller adds the agent's command and clips the sum
+        to [-1, 1], and ``Motors.command`` applies the envelope."""
+        h = self.humanoid
+        torque = (-self.locked_stiffness * (d.qpos[h.actuated_qpos] - self._q0_actuated[i])
+                  - self.locked_damping * d.qvel[h.actuated_dof])
+        return self.hold_residual * torque / h.gear
 
     def _approach_speeds(self, m, d, contacts, parts, geoms, hit, buf: np.ndarray) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
