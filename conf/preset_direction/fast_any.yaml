@@ -11,6 +11,8 @@
 # controllers/curves/any-v2/lowpass4.8-seed0/).
 # Neither a head-contact cost (env.reward.head_contact=2: 0.37 of unseen falls, level) nor a
 # forward-then-any curriculum (train.init_from: 0.57) beat it on seed 0 (docs/experiments.md).
+# A residual on the locked hold (env.hold_residual=1) stayed near locked on seed 0 (0.62 of the
+# validation falls at 1,040k steps against this preset's 0.43; stopped at 58 minutes).
 defaults:
   - fast_forward
   - _self_
