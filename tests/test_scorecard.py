@@ -12,16 +12,16 @@ from conftest import ROOT
 
 def test_the_shipped_backward_controller_scores_as_its_files_say():
     """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
-    torso/waist contact, validation 0.027 (7 of 256) at its selected checkpoint and 0.055 (14 of
+    torso/waist contact, validation 0.031 (8 of 256) at its selected checkpoint and 0.051 (13 of
     256) at its last, within the bar's 0.05 and its hold of 0.05, the motors driving their joints
-    at no more than the 10 rad/s no-load speed, and E4 2.4 below the thesis's 3.0."""
+    at no more than the 10 rad/s no-load speed, and E4 2.3 below the thesis's 3.0."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
-    assert card["validation_selected"] == pytest.approx(7 / 256)
-    assert card["validation_last"] == pytest.approx(14 / 256)
+    assert card["validation_selected"] == pytest.approx(8 / 256)
+    assert card["validation_last"] == pytest.approx(13 / 256)
     assert 9.0 < card["driven_peak_speed_radps"] <= card["no_load_speed_radps"] == 10.0
     assert card["misses"] == ["E4"]
-    assert "0.027 (880,000)" in format_scorecards([card])
+    assert "0.031 (1,120,000)" in format_scorecards([card])
 
 
 def _backward_copy(tmp_path):

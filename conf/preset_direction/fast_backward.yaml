@@ -15,6 +15,9 @@
 # validation falls against 30 Hz's 0.062 / 0.023 / 0.051, judged E4 2.1 / 1.8 / 2.4 against
 # 1.7 / 1.3 / 2.0 (docs/experiments.md, "Backward: the 4.8 Hz filter, three seeds").
 # Slower (3 Hz) it shook more on seed 2 (3.01 s against 1.80 s judged over the nine cases, E4 2.0 against 2.4).
+# Trained again after the reproducibility fix (ff2a4c2), seeds 0 / 1 / 2: 0.031 / 0.105 / 0.039 of the
+# validation falls, 0 of 9 head hits each, E4 2.3 / 1.6 / 1.8; seed 0 is controllers/backward
+# (docs/experiments.md, "Backward retrained after the reproducibility fix").
 agent:
   loss: manual            # the fused SAC objectives with hand-written gradients (safefall/learning/manual_sac.py)
   version: v2             # Haarnoja et al. 2018b: twin target Q-nets, no V (Table 1's v1: agent.version=v1)

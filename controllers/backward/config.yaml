@@ -13,6 +13,7 @@ env:
   observe_arms: false
   actuation_delay_ms: 0.0
   output_noise: 0.0
+  hold_residual: 0.0
   motor:
     envelope: true
     no_load_speed_radps: 10.0
@@ -69,6 +70,7 @@ env:
     range_end: 0.0
     range_end_margin_deg: 1.0
     joint_speed: 0.0
+    action_rate: 0.0
 direction:
   name: backward
   min_entropy: -0.5
@@ -126,6 +128,7 @@ train:
   eval_episodes: 10
   demos: null
   demo_fraction: 0.5
+  init_from: null
   probe_cache_dir: null
   progress: false
 wandb:
@@ -134,7 +137,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 2
+seed: 0
 device: cpu
 threads: 1
 resume: false
