@@ -92,25 +92,25 @@ def test_motors_keep_the_envelope_in_a_fall():
     motors could drive it, apart from what impacts and gravity add (the fall's first 0.3 s, before
     any part but the feet lands)."""
     env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, control_hz=1000.0, substeps=1, seed=0)
+    speeds = _rollout(env, torch.ones(1, 8), 300, "actuator_vel")
+    assert np.abs(speeds).max() <= 10.0 + 1.0
+
+
+def _rollout(env: FallEnv, action: torch.Tensor, steps: int, key: str) -> np.ndarray:
+    """``key`` of the env's one fall after each of ``steps`` control steps of a constant action."""
     td = env.reset()
-    speeds = []
-    for _ in range(300):
-        td = env.step(td.set("action", torch.ones(1, 8)))
-        speeds.append(np.abs(td["next", "actuator_vel"][0].numpy()))
+    out = []
+    for _ in range(steps):
+        td = env.step(td.set("action", action))
+        out.append(td["next", key][0].numpy().copy())
         td = td["next"]
-    assert np.max(speeds) <= 10.0 + 1.0
+    return np.array(out)
 
 
 def _zero_action_angles(**env_kwargs) -> np.ndarray:
     """Actuated joint angles (deg) over the first 0.5 s of left T0 (100 Hz) under a zero command."""
     env = FallEnv(FixedFalls(test_cases("left")[:1]), 1, seed=0, **env_kwargs)
-    td = env.reset()
-    angles = []
-    for _ in range(50):
-        td = env.step(td.set("action", torch.zeros(1, 8)))
-        angles.append(np.degrees(td["next", "actuator_pos"][0].numpy()))
-        td = td["next"]
-    return np.array(angles)
+    return np.degrees(_rollout(env, torch.zeros(1, 8), 50, "actuator_pos"))
 
 
 def test_a_zero_action_on_the_hold_residual_moves_the_joints_as_locked_does():
