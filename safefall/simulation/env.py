@@ -325,7 +325,8 @@ class FallEnv(EnvBase):
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
-                command = np.clip(action + self._hold_command(i, d), -1.0, 1.0) if self.hold_residual else action
+                command = (np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
+                                   d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0) if self.hold_residual else action)
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
@@ -350,14 +351,11 @@ class FallEnv(EnvBase):
                 "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
         return peak
 
-    def _hold_command(self, i: int, d: mujoco.MjData) -> np.ndarray:
-        """``hold_residual`` x the locked baseline's torque about fall i's initial pose, as a
-        fraction of each motor's peak torque; the caller adds the agent's command and clips the sum
-        to [-1, 1], and ``Motors.command`` applies the envelope."""
-        h = self.humanoid
-        torque = (-self.locked_stiffness * (d.qpos[h.actuated_qpos] - self._q0_actuated[i])
-                  - self.locked_damping * d.qvel[h.actuated_dof])
-        return self.hold_residual * torque / h.gear
+    def _hold_torque(self, i: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The locked baseline's spring-damper torque (Nm) about fall i's initial pose at joint
+        angles ``q`` and speeds ``qd``: what locked joints feel (the ``actuator_torque`` input of a
+        locked fall) and what ``hold_residual`` adds, as a share of peak torque, to the motors' command."""
+        return -self.locked_stiffness * (q - self._q0_actuated[i]) - self.locked_damping * qd
 
     def _approach_speeds(self, m, d, contacts, parts, geoms, hit, buf: np.ndarray) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
@@ -395,8 +393,7 @@ class FallEnv(EnvBase):
             qd = d.qvel[h.actuated_dof]
             row[lay["actuator_pos"]] = q
             row[lay["actuator_vel"]] = qd
-            row[lay["actuator_torque"]] = (-self.locked_stiffness * (q - self._q0_actuated[i]) - self.locked_damping * qd
-                                           if locked else d.qfrc_actuator[h.actuated_dof])
+            row[lay["actuator_torque"]] = self._hold_torque(i, q, qd) if locked else d.qfrc_actuator[h.actuated_dof]
             row[lay["imu_accel"].start:lay["imu_velocity"].stop] = d.sensordata[imu]
             row[lay["imu_gravity"]] = h.imu_gravity(d)
             row[lay["arm_pos"]] = d.qpos[h.cocontracted_qpos]
