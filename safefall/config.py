@@ -19,6 +19,7 @@ from safefall.simulation.actuation import MotorConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
+from safefall.simulation.symmetry import MIRROR_INVARIANT
 from safefall.simulation.reward import RewardWeights
 from safefall.reporting.rubric import RubricConfig
 
@@ -134,6 +135,7 @@ class TrainConfig:
     eval_episodes: int = 10  # env=gym: episodes of the policy's mean action at the end
     demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle forward --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
     demo_fraction: float = 0.5  # share of every minibatch drawn from the demonstrations (RLPD's symmetric sampling)
+    mirror_fraction: float = 0.0  # not in the thesis: share of every minibatch replaced by its mirror twins, reflected through the pilot's sagittal plane (safefall/simulation/symmetry.py; 0.5 = the buffer's falls and their mirror images alike); forward, backward and any only (a left fall mirrors to a right one); 0 = off
     init_from: Optional[str] = None  # not in the thesis: start the learner's weights (actor, critics, their targets, temperature, policy average, Adam state) from another run's last checkpoint (its run dir or checkpoints/last.pt); the replay buffer, step counts and validation record start fresh. A curriculum: train direction=forward, then direction=any from it. None = off
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
@@ -322,6 +324,15 @@ def validate(cfg: Any) -> None:
         if not Path(t.demos).is_file():
             raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
                               f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")
+    if t.get("mirror_fraction", 0.0):
+        if not 0.0 < t.mirror_fraction <= 1.0:
+            raise ConfigError(f"train.mirror_fraction={t.mirror_fraction} must be in [0, 1] (0 = off)")
+        if cfg.env.kind != "fall":
+            raise ConfigError("train.mirror_fraction reflects the pilot's falls; it works with env=fall only")
+        if cfg.direction.name not in MIRROR_INVARIANT:
+            raise ConfigError(f"train.mirror_fraction reflects a {cfg.direction.name} fall into a "
+                              f"{'right' if cfg.direction.name == 'left' else 'left'} one, off the training "
+                              f"distribution; valid directions with it: {list(MIRROR_INVARIANT)}")
     if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:
         found = training_checkpoint(t.init_from)
         if not found.is_file():

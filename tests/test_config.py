@@ -34,6 +34,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.actuation_delay_ms=3", "env.actuation_delay_ms"),
     ("env.output_noise=-0.1", "env.output_noise"),
     ("env.hold_residual=-1", "env.hold_residual"),
+    ("train.mirror_fraction=1.5", "train.mirror_fraction"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
     ("device=tpu", "device"),
     ("agent.update_order=together", "agent.update_order"),
@@ -79,3 +80,10 @@ def test_caps_temporal_smoothness_with_n_step_transitions_is_rejected(make_cfg):
     with pytest.raises(ConfigError, match=r"agent\.n_step"):
         validate(make_cfg("agent.n_step=3", "agent.loss=fused", "agent.caps_temporal=0.5"))
     validate(make_cfg("agent.n_step=3", "agent.loss=fused", "agent.caps_spatial=0.5"))
+
+
+def test_mirror_augmentation_on_a_sideways_direction_is_refused_naming_the_valid_ones(make_cfg):
+    """A left fall reflected is a right fall: off the left training distribution."""
+    with pytest.raises(ConfigError, match=r"left fall into a right one.*\['forward', 'backward', 'any'\]"):
+        validate(make_cfg("direction=left", "train.mirror_fraction=0.5"))
+    validate(make_cfg("direction=any", "train.mirror_fraction=0.5"))

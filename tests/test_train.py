@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 
 from safefall.checkpoint import CheckpointError, load, save_atomic
 from safefall.config import ConfigError, validate
+from safefall.learning.replay import MirrorAugmentation
 from safefall.learning.train import train
 
 from conftest import ROOT
@@ -216,6 +217,24 @@ def test_n_step_returns_reach_the_replay_buffer_with_and_without_rewriting(make_
                           "train.steps=150", "train.evaluate_at_end=false")), run)
     steps = built["make_replay_buffer"][:]["steps_to_next_obs"].squeeze(-1)
     assert set(steps.unique().tolist()) == {1.0, 2.0, 3.0} and (steps == 3).float().mean() > 0.8
+
+
+def test_mirror_augmentation_trains_on_the_mirror_twins_of_stored_falls(make_cfg, tmp_path, keep_built):
+    """train.mirror_fraction=1: every minibatch is the mirror image of what the buffer holds; the
+    buffer itself stores the falls as they happened."""
+    built = keep_built("make_replay_buffer")
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "direction=any", "train.mirror_fraction=1.0", "train.steps=150",
+                          "train.evaluate_at_end=false")), run)
+    buffer = built["make_replay_buffer"]
+    mirror = buffer._transform[0]
+    assert isinstance(mirror, MirrorAugmentation)
+    stored = buffer.storage[:]["observation"]  # the storage itself: indexing the buffer would transform
+    sample = buffer.sample()["observation"]
+    assert not (sample.unsqueeze(1) == stored.unsqueeze(0)).all(-1).any()  # no stored fall as it was ...
+    twins = mirror.observation_mirror(sample)  # ... each the mirror image of one stored fall
+    assert (twins.unsqueeze(1) == stored.unsqueeze(0)).all(-1).any(-1).all()
 
 
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):

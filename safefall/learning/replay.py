@@ -29,6 +29,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import LazyTensorStorage, RandomSampler, ReplayBuffer
 from torchrl.data.replay_buffers.writers import TensorDictRoundRobinWriter
 
+from torchrl.envs import Transform
+
 TRAJ_KEY = ("collector", "traj_ids")
 #: Steps between a stored transition's state and its next state (n-step returns); TorchRL's value
 #: estimators discount the bootstrap by gamma ** this when the key is present.
@@ -140,15 +142,49 @@ class RewardRewritingWriter(TensorDictRoundRobinWriter):
         self._pending = {int(tid): [TensorDict.from_dict(td, batch_size=[sizes[tid]])] for tid, td in pending.items()}
 
 
+class MirrorAugmentation(Transform):
+    """Replaces a random ``fraction`` of every sampled minibatch by its mirror twins (not in the
+    thesis): observation, next observation and action reflected through the pilot's sagittal plane
+    (``safefall.simulation.symmetry``), reward and done unchanged, which is the transition the
+    mirrored fall would have produced. At 0.5 the minibatches come from the buffer's falls and
+    their mirror images in equal shares, so a policy learns left and right from either.
+
+    A sample-time transform of the replay buffer: the stored transitions, the writer's Eq. 4.1
+    rewriting and checkpoints are untouched. Draws on torch's global generator (seeded per run)."""
+
+    def __init__(self, observation_mirror, action_mirror, fraction: float = 0.5,
+                 observation_keys=("observation", ("next", "observation")), action_key="action"):
+        if not 0.0 < fraction <= 1.0:
+            raise ValueError(f"mirror fraction must be in (0, 1], got {fraction}")
+        super().__init__()
+        self.observation_mirror, self.action_mirror = observation_mirror, action_mirror
+        self.fraction = float(fraction)
+        self.observation_keys, self.action_key = tuple(observation_keys), action_key
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        n = tensordict.batch_size[0]
+        rows = torch.rand(n) < self.fraction
+        if not rows.any():
+            return tensordict
+        for key, mirror in [(k, self.observation_mirror) for k in self.observation_keys] + \
+                           [(self.action_key, self.action_mirror)]:
+            x = tensordict.get(key)
+            tensordict.set(key, torch.where(rows.unsqueeze(-1), mirror(x), x))
+        return tensordict
+
+    _call = forward
+
+
 def make_replay_buffer(size: int, batch_size: int, writer: TensorDictRoundRobinWriter | None = None,
-                       device: str | torch.device = "cpu") -> ReplayBuffer:
-    """Uniform replay of ``size`` transitions (20,000 in the thesis: kept small on purpose, 4.1.1)."""
+                       device: str | torch.device = "cpu", transform: Transform | None = None) -> ReplayBuffer:
+    """Uniform replay of ``size`` transitions (20,000 in the thesis: kept small on purpose, 4.1.1);
+    ``transform`` acts on every sampled minibatch (e.g. :class:`MirrorAugmentation`)."""
     if size <= 0:
         raise ValueError(f"replay buffer size must be positive, got {size}")
     if batch_size <= 0:
         raise ValueError(f"batch size must be positive, got {batch_size}")
     return ReplayBuffer(storage=LazyTensorStorage(int(size), device=device), sampler=RandomSampler(),
-                                  writer=writer or TensorDictRoundRobinWriter(), batch_size=int(batch_size))
+                        writer=writer or TensorDictRoundRobinWriter(), batch_size=int(batch_size), transform=transform)
 
 
 def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:

@@ -38,7 +38,10 @@ from safefall.learning.factory import (fall_input_scale, gym_input_scale, make_c
 from safefall.learning.demos import MixedSampler, demo_buffer, demo_split
 from safefall.learning.logger import Logger, Progress
 from safefall.reporting.plots import evaluation_figures
-from safefall.learning.replay import RewardRewritingWriter, buffer_state, load_buffer_state, make_replay_buffer
+from safefall.learning.replay import (MirrorAugmentation, RewardRewritingWriter, buffer_state, load_buffer_state,
+                                     make_replay_buffer)
+from safefall.simulation.env import policy_observation_keys
+from safefall.simulation.symmetry import action_mirror, observation_mirror
 from safefall.simulation.reward import TERMS
 
 #: What the replay buffer keeps of a transition (plus what the writer needs to rewrite it).
@@ -80,7 +83,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     use_demos = fall and bool(cfg.train.get("demos"))  # oracle demonstrations in every minibatch (RLPD)
     n_online, n_demo = (demo_split(float(cfg.train.demo_fraction), int(cfg.agent.batch_size)) if use_demos
                         else (int(cfg.agent.batch_size), 0))
-    buffer = make_replay_buffer(cfg.agent.buffer_size, n_online, writer)
+    mirror = None
+    if fall and float(cfg.train.get("mirror_fraction", 0.0)) > 0:  # symmetry augmentation (not in the thesis)
+        humanoid = env.base_env.humanoid
+        mirror = MirrorAugmentation(observation_mirror(humanoid, policy_observation_keys(bool(cfg.env.observe_arms))),
+                                    action_mirror(humanoid), float(cfg.train.mirror_fraction))
+    buffer = make_replay_buffer(cfg.agent.buffer_size, n_online, writer, transform=mirror)
     keep = STORED_KEYS + (EPISODE_KEYS if writer is not None else ()) + (REWRITE_KEYS if rewrite else ())
     sampler, demo_info = buffer, None  # what each update's minibatch comes from
     if use_demos:
