@@ -13,6 +13,9 @@
 # forward-then-any curriculum (train.init_from: 0.57) beat it on seed 0 (docs/experiments.md).
 # A residual on the locked hold (env.hold_residual=1) stayed near locked on seed 0 (0.62 of the
 # validation falls at 1,040k steps against this preset's 0.43; stopped at 58 minutes).
+# Mirror-symmetry augmentation (train.mirror_fraction=0.5) on seed 0: 0.28 of unseen falls against this
+# preset's 0.39 / 0.42 (seeds 0 / 1, controllers/curves/any-v2/mirror0.5-seed0/, e8-seed1/); not the
+# preset's default until its seeds 1 and 2 are in.
 defaults:
   - fast_forward
   - _self_
