@@ -28,7 +28,6 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import LazyTensorStorage, RandomSampler, ReplayBuffer
 from torchrl.data.replay_buffers.writers import TensorDictRoundRobinWriter
-
 from torchrl.envs import Transform
 
 TRAJ_KEY = ("collector", "traj_ids")
@@ -166,8 +165,9 @@ class MirrorAugmentation(Transform):
         rows = torch.rand(n) < self.fraction
         if not rows.any():
             return tensordict
-        for key, mirror in [(k, self.observation_mirror) for k in self.observation_keys] + \
-                           [(self.action_key, self.action_mirror)]:
+        maps = {key: self.observation_mirror for key in self.observation_keys}
+        maps[self.action_key] = self.action_mirror
+        for key, mirror in maps.items():
             x = tensordict.get(key)
             tensordict.set(key, torch.where(rows.unsqueeze(-1), mirror(x), x))
         return tensordict
