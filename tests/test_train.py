@@ -372,13 +372,14 @@ def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learne
         assert fast.agent[key] == thesis.agent[key], key
 
 
-def test_fast_any_preset_is_the_forward_configuration_for_longer(make_cfg):
-    """preset=fast direction=any (controllers/any, issue 18) trains forward's learner and reward
-    over the full circle, for up to issue 18's 120 minutes instead of 55."""
+def test_fast_any_preset_is_the_forward_configuration_for_longer_with_the_mirror(make_cfg):
+    """preset=fast direction=any (issue 18) trains forward's learner and reward over the full
+    circle, for up to issue 18's 120 minutes instead of 55, with half of every minibatch mirrored."""
     whole, forward = make_cfg("preset=fast", "direction=any"), make_cfg("preset=fast")
     assert whole.agent == forward.agent and whole.env == forward.env
     assert 55 < whole.train.time_limit_min <= 120
-    whole.train.time_limit_min = forward.train.time_limit_min
+    assert (forward.train.mirror_fraction, whole.train.mirror_fraction) == (0.0, 0.5)
+    whole.train.time_limit_min, whole.train.mirror_fraction = forward.train.time_limit_min, 0.0
     assert whole.train == forward.train
 
 

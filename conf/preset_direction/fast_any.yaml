@@ -5,19 +5,20 @@
 # minute, and one policy for the whole circle has four directions' worth of falls to learn.
 # Validation draws its 256 falls over the full circle. The first two seeds (controllers/curves/any-v2/)
 # ran before forward's part moved to the manual update with 8 falls and 0.25 updates per step:
-# their configs are beside their curves. Seed 0 of this configuration: controllers/curves/any-v2/e8-seed0/
+# their configs are beside their curves. Seed 0 of this configuration without the mirror: controllers/curves/any-v2/e8-seed0/
 # (1,460,800 steps in 105 min; 0.39 of unseen uniform falls, locked 0.72).
 # It keeps forward's 30 Hz action filter: backward's 4.8 Hz on seed 0 did worse (0.46 of unseen falls,
 # controllers/curves/any-v2/lowpass4.8-seed0/).
-# Neither a head-contact cost (env.reward.head_contact=2: 0.37 of unseen falls, level) nor a
+# Without the mirror, neither a head-contact cost (env.reward.head_contact=2: 0.37 of unseen falls, level) nor a
 # forward-then-any curriculum (train.init_from: 0.57) beat it on seed 0 (docs/experiments.md).
 # A residual on the locked hold (env.hold_residual=1) stayed near locked on seed 0 (0.62 of the
-# validation falls at 1,040k steps against this preset's 0.43; stopped at 58 minutes).
-# Mirror-symmetry augmentation (train.mirror_fraction=0.5) on seed 0: 0.28 of unseen falls against this
-# preset's 0.39 / 0.42 (seeds 0 / 1, controllers/curves/any-v2/mirror0.5-seed0/, e8-seed1/); not the
-# preset's default until its seeds 1 and 2 are in.
+# validation falls at 1,040k steps against 0.43 without it; stopped at 58 minutes).
+# Mirror-symmetry augmentation (train.mirror_fraction=0.5, half of every minibatch reflected through the
+# pilot's sagittal plane) is on: its three seeds read 0.28 / 0.35 / 0.31 of unseen falls against this
+# configuration's 0.39 / 0.42 without it (seeds 0 / 1; controllers/curves/any-v2/mirror0.5-seed*/, e8-seed*/).
 defaults:
   - fast_forward
   - _self_
 train:
   time_limit_min: 105     # issue 18 allows 120 per seed on this machine, two runs side by side
+  mirror_fraction: 0.5    # not in the thesis (safefall/simulation/symmetry.py); 0 trains without it
