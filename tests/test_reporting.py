@@ -180,3 +180,35 @@ def test_off_axis_cli_reads_a_stored_sweep(tmp_path, capsys):
     assert "side" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["off-axis", str(tmp_path / "s.json"), "sideways"])
+
+
+def _curve(rates):
+    return [{"env_steps": 1000 * (i + 1), "wall_clock_s": 60.0 * (i + 1), "validation_head_hit_rate": r,
+             "test_head_hits": 3, "test_cases": 9, "train_head_hit_rate": None, "best": i == 0}
+            for i, r in enumerate(rates)]
+
+
+def test_learning_curves_of_many_runs_can_show_validation_alone():
+    """Comparing five seeds, three lines each is unreadable: lines=("validation",) draws one line
+    per run per axis (plus its selection star) and nothing else."""
+    from safefall.reporting.plots import learning_curve_figure
+    runs = [(f"seed {s}", _curve([0.5, 0.4, 0.3])) for s in range(5)]
+    every = learning_curve_figure(runs)
+    only = learning_curve_figure(runs, lines=("validation",))
+    assert [len(ax.lines) for ax in every.axes] == [5 * 4] * 2
+    assert [len(ax.lines) for ax in only.axes] == [5 * 2] * 2
+    with pytest.raises(ValueError, match="valid choices"):
+        learning_curve_figure(runs, lines=("returns",))
+
+
+def test_learning_curve_cli_labels_each_curve(tmp_path, capsys):
+    from safefall.reporting.plots import main
+    for name in ("a", "b"):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"curve": _curve([0.6, 0.2])}))
+    out = tmp_path / "lc.png"
+    main(["learning-curve", str(out), str(tmp_path / "a.json"), str(tmp_path / "b.json"),
+          "--lines", "validation", "--labels", "mirror", "none"])
+    assert _drawn(out, 0.005)
+    with pytest.raises(SystemExit):
+        main(["learning-curve", str(out), str(tmp_path / "a.json"), "--labels", "x", "y"])
+    assert "--labels names 2 curves but 1" in capsys.readouterr().err

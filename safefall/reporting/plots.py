@@ -186,27 +186,38 @@ def seed_summary(table: dict):
     return fig
 
 
-def learning_curve_figure(curves: Sequence[tuple[str, list[dict]]], title: str | None = None):
+CURVE_LINES = ("validation", "cases", "training")
+
+
+def learning_curve_figure(curves: Sequence[tuple[str, list[dict]]], title: str | None = None,
+                          lines: Sequence[str] = CURVE_LINES):
     """Head-hit rate against environment steps (left) and wall-clock (right) of one or more runs.
 
     Per run (one colour): the mean action on the validation falls (solid; what selects the
     shipped checkpoint, marked with a star), on the test cases (dashed, hits over the direction's
     nine, or 36 for ``direction=any``) and the
-    stochastic policy on its own training falls (dotted, rolling window)."""
+    stochastic policy on its own training falls (dotted, rolling window). ``lines`` picks which
+    of the three to draw (``("validation",)`` keeps a comparison of many runs readable)."""
+    unknown = set(lines) - set(CURVE_LINES)
+    if unknown or not lines:
+        raise ValueError(f"unknown curve lines {sorted(unknown) or list(lines)}; valid choices: {list(CURVE_LINES)}")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, (label, rows) in enumerate(curves):
         colour = colours[k % len(colours)]
         for ax, key, scale in ((axes[0], "env_steps", 1e-3), (axes[1], "wall_clock_s", 1 / 60)):
             x = np.array([r[key] for r in rows], float) * scale
-            ax.plot(x, [r["validation_head_hit_rate"] for r in rows], "-", color=colour, label=f"{label}: validation falls")
-            cases = rows[-1]["test_cases"] if rows else 9
-            ax.plot(x, [r["test_head_hits"] / r["test_cases"] for r in rows], "--", color=colour, alpha=0.8,
-                    label=f"{label}: {'nine' if cases == 9 else cases} test cases")
-            train = [np.nan if r["train_head_hit_rate"] is None else r["train_head_hit_rate"] for r in rows]
-            ax.plot(x, train, ":", color=colour, alpha=0.8, label=f"{label}: training falls (stochastic)")
+            if "validation" in lines:
+                ax.plot(x, [r["validation_head_hit_rate"] for r in rows], "-", color=colour, label=f"{label}: validation falls")
+            if "cases" in lines:
+                cases = rows[-1]["test_cases"] if rows else 9
+                ax.plot(x, [r["test_head_hits"] / r["test_cases"] for r in rows], "--", color=colour, alpha=0.8,
+                        label=f"{label}: {'nine' if cases == 9 else cases} test cases")
+            if "training" in lines:
+                train = [np.nan if r["train_head_hit_rate"] is None else r["train_head_hit_rate"] for r in rows]
+                ax.plot(x, train, ":", color=colour, alpha=0.8, label=f"{label}: training falls (stochastic)")
             chosen = [i for i, r in enumerate(rows) if r.get("best")]
-            if chosen:
+            if chosen and "validation" in lines:
                 i = chosen[-1]
                 ax.plot([x[i]], [rows[i]["validation_head_hit_rate"]], "*", color=colour, markersize=13)
     axes[0].set_xlabel("environment steps (thousands)")
@@ -243,8 +254,9 @@ def evaluation_figures(results: dict, out_dir: str | Path, case: str | None = No
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m safefall.reporting.plots learning-curve OUT.png CURVE.json [CURVE.json ...] [--title T]``:
-    the learning curves of several runs (their ``curve.json``, labelled by file or folder name)."""
+    """``python -m safefall.reporting.plots learning-curve OUT.png CURVE.json [CURVE.json ...] [--title T]
+    [--lines validation cases training] [--labels A B ...]``: the learning curves of several runs (their
+    ``curve.json``, labelled by file or folder name unless ``--labels`` names them)."""
     import argparse
     import json
 
@@ -254,15 +266,20 @@ def main(argv: Sequence[str] | None = None) -> None:
     lc.add_argument("out", type=Path)
     lc.add_argument("curves", type=Path, nargs="+", help="curve.json files (or run directories holding one)")
     lc.add_argument("--title", default=None)
+    lc.add_argument("--lines", nargs="+", choices=CURVE_LINES, default=list(CURVE_LINES),
+                    help="which head-hit rates to draw per run (default: all three)")
+    lc.add_argument("--labels", nargs="+", default=None, help="one legend label per curve")
     args = parser.parse_args(argv)
+    if args.labels is not None and len(args.labels) != len(args.curves):
+        parser.error(f"--labels names {len(args.labels)} curves but {len(args.curves)} were given")
     curves = []
-    for path in args.curves:
+    for k, path in enumerate(args.curves):
         file = path / "curve.json" if path.is_dir() else path
         if not file.is_file():
             parser.error(f"no curve.json at {path}")
         label = file.parent.name if file.name == "curve.json" else file.stem
-        curves.append((label, json.loads(file.read_text())["curve"]))
-    print(save(learning_curve_figure(curves, args.title), args.out))
+        curves.append((args.labels[k] if args.labels else label, json.loads(file.read_text())["curve"]))
+    print(save(learning_curve_figure(curves, args.title, args.lines), args.out))
 
 
 if __name__ == "__main__":
