@@ -75,6 +75,8 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
     sweeps = []
     for controller in controllers:
         sweep = generalise(cfg, controller)
+        if controller.name == "policy":  # which policy: reports name it by its folder, not by where the sweep went
+            sweep["checkpoint"] = str(Path(cfg.checkpoint).resolve())
         sweeps.append(sweep)
         name = f"generalise_{controller.name}"
         write_sweep(sweep, out, name)

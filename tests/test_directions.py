@@ -100,3 +100,15 @@ def test_cli_names_a_hydra_run_by_its_seed_folder_and_date(tmp_path, capsys):
     b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
     main([str(a), "--baseline", str(b)])
     assert "any-seed0/2026-12-17 against locked" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("checkpoint", ["runs/any-mirror-seed2", "runs/any-mirror-seed2/policy.pt"])
+def test_cli_names_a_policy_by_the_checkpoint_its_sweep_records(tmp_path, capsys, checkpoint):
+    """A sweep written to RUN/sweep/ (hydra.run.dir) records its checkpoint: the report names the
+    policy by the checkpoint's folder, not "sweep"."""
+    (tmp_path / "sweep").mkdir()
+    a, b = tmp_path / "sweep" / "generalise_policy.json", tmp_path / "generalise_locked.json"
+    a.write_text(json.dumps(_sweep("policy", lambda p, d, s: d == 90) | {"checkpoint": str(tmp_path / checkpoint)}))
+    b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
+    main([str(a), "--baseline", str(b)])
+    assert "any-mirror-seed2 against locked" in capsys.readouterr().out

@@ -183,8 +183,11 @@ def _load(path: Path, parser: argparse.ArgumentParser) -> dict[str, Any]:
         parser.error(f"{path} is not a sweep JSON: {err}")
     if not isinstance(sweep, dict) or "falls" not in sweep or "controller" not in sweep:
         parser.error(f"{path} is not a generalisation sweep (no 'falls' / 'controller')")
-    if sweep["controller"] == "policy":  # name a trained controller by its folder (controllers/forward -> "forward")
-        sweep = {**sweep, "controller": run_label(path.resolve().parent)}
+    if sweep["controller"] == "policy":  # name a trained policy by its folder (controllers/forward -> "forward"):
+        # the checkpoint's, which the sweep records, else the sweep's own (sweeps written before it did)
+        folder = Path(sweep["checkpoint"]) if sweep.get("checkpoint") else path.resolve().parent
+        folder = folder.parent if folder.suffix == ".pt" else folder
+        sweep = {**sweep, "controller": run_label(folder)}
     return sweep
 
 
