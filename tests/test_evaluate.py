@@ -138,13 +138,14 @@ def test_the_motor_envelope_bounds_the_driven_joint_speed(make_cfg, tmp_path, en
 def test_the_freed_baseline_drops_a_runs_hold_residual():
     """A run trained with env.hold_residual still compares against freed joints (no hold), not
     against the hold its own zero action would give."""
+    from omegaconf import OmegaConf
+
     from safefall.api import env_config
-    from safefall.reporting.evaluate import Controller, run_falls
-    from safefall.learning.factory import zero_policy
+    from safefall.reporting.evaluate import make_controller, run_falls
     from safefall.simulation.falls import test_cases
 
     falls = test_cases("left")[:1]  # T0: freed hits the head, locked does not
-    freed = Controller("freed", "motors", zero_policy)
+    freed = make_controller(OmegaConf.create({"controller": {"name": "freed"}}))
     held, _ = run_falls(env_config(hold_residual=1.0), freed, falls, control_hz=100.0, substeps=2, seed=0)
     plain, _ = run_falls(env_config(), freed, falls, control_hz=100.0, substeps=2, seed=0)
     assert held["T0"]["bodies"] == plain["T0"]["bodies"] and held["T0"]["head_hit"]

@@ -13,7 +13,7 @@ result is the ``results.json`` of the run directory:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -41,7 +41,9 @@ class Controller:
     """What drives the exoskeleton joints: an env actuation mode and a policy on its observations.
 
     ``env_cfg``, when set, is the environment configuration the controller was trained with
-    (a shipped policy is evaluated in the env it learned in, whatever the caller's defaults)."""
+    (a shipped policy is evaluated in the env it learned in, whatever the caller's defaults).
+    ``env_overrides`` are env keys the controller fixes whatever env it runs in (freed joints
+    have no hold residual, even beside a run trained with one)."""
 
     name: str
     actuation: str  # "motors" or "locked" (FallEnv)
@@ -49,6 +51,7 @@ class Controller:
     stiffness: float = HOLD_STIFFNESS
     damping: float = HOLD_DAMPING
     env_cfg: Any = None
+    env_overrides: dict[str, Any] = field(default_factory=dict)
 
 
 def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None) -> Controller:
@@ -105,7 +108,7 @@ def make_controller(cfg: Any) -> Controller:
         return Controller("locked", "locked", zero_policy, float(cfg.controller.stiffness),
                           float(cfg.controller.damping))
     if name == "freed":
-        return Controller("freed", "motors", zero_policy)
+        return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
     if name == "policy":
         return load_policy(cfg.checkpoint, cfg.device)
     raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
@@ -129,8 +132,8 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     With ``sums``, each fall's entry also holds ``episode_sums``: every reward term (section
     4.1.3) summed over the episode, and ``torso_tilt``, the sum of (1 - cos tilt) of the torso,
     whatever its reward weight: what the reward saw of the fall, for diagnosis."""
-    if controller.name == "freed" and env_cfg.get("hold_residual", 0.0):
-        env_cfg = OmegaConf.merge(env_cfg, {"hold_residual": 0.0})  # freed means no hold, whatever the run trained on
+    if controller.env_overrides:
+        env_cfg = OmegaConf.merge(env_cfg, controller.env_overrides)
     env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
