@@ -53,6 +53,10 @@ class Controller:
     env_cfg: Any = None
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
+    def runs_in(self, env_cfg: Any) -> Any:
+        """The env configuration this controller runs in, given the caller's: ``env_overrides`` applied."""
+        return OmegaConf.merge(env_cfg, self.env_overrides) if self.env_overrides else env_cfg
+
 
 def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None) -> Controller:
     """A SAC actor's mean action (tanh of the Gaussian's mean), as the thesis tests it (4.2)."""
@@ -132,9 +136,7 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
     With ``sums``, each fall's entry also holds ``episode_sums``: every reward term (section
     4.1.3) summed over the episode, and ``torso_tilt``, the sum of (1 - cos tilt) of the torso,
     whatever its reward weight: what the reward saw of the fall, for diagnosis."""
-    if controller.env_overrides:
-        env_cfg = OmegaConf.merge(env_cfg, controller.env_overrides)
-    env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
+    env = make_environment(controller.runs_in(env_cfg), FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
                            seed=seed, device=device, input_scale=input_scale)

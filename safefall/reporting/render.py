@@ -12,7 +12,6 @@ from typing import Any
 import mujoco
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from torchrl.envs.utils import step_mdp
 
 from safefall.reporting.evaluate import Controller
@@ -24,9 +23,7 @@ from safefall.simulation.falls import FallSpec, FixedFalls
 def fall_frames(env_cfg: Any, controller: Controller, fall: FallSpec, *, control_hz: float, substeps: int,
                 fps: float, width: int, height: int, camera: str) -> tuple[list[np.ndarray], list[float]]:
     """Frames of one fall at ``fps``, with their times."""
-    if controller.env_overrides:
-        env_cfg = OmegaConf.merge(env_cfg, controller.env_overrides)
-    env = make_environment(env_cfg, FixedFalls([fall]), num_envs=1, control_hz=control_hz, substeps=substeps,
+    env = make_environment(controller.runs_in(env_cfg), FixedFalls([fall]), num_envs=1, control_hz=control_hz, substeps=substeps,
                            actuation=controller.actuation, locked_stiffness=controller.stiffness,
                            locked_damping=controller.damping)
     base = env.base_env
