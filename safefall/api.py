@@ -82,27 +82,38 @@ def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
 test_cases.__test__ = False  # a library function, not a pytest test
 
 
-def load_controller(path: str | Path, device: str = "cpu") -> ProbabilisticTensorDictModule:
+def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool = False) -> TensorDictModuleBase:
     """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
     policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
     (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
 
     Loaded with ``torch.load(..., weights_only=True)``; a missing or foreign file raises
     ``CheckpointError``. The env configuration it was trained in rides along as ``.env_config``
-    (None without a ``config.yaml``), and ``evaluate`` uses it."""
-    from safefall.reporting.evaluate import load_actor
+    (None without a ``config.yaml``), and ``evaluate`` uses it.
+
+    ``mirror_average=True`` wraps it as ``MirrorAveraged`` (not in the thesis): the mean of the
+    policy and its mirror image, exactly mirror-symmetric; for policies trained forward, backward
+    or any (refused for left and right)."""
+    from safefall.reporting.evaluate import check_mirror_average, load_actor
+    from safefall.simulation.env import policy_observation_keys
+    from safefall.simulation.model import default_humanoid
+    from safefall.simulation.symmetry import mirror_averaged
 
     actor, env_cfg = load_actor(path, device)
     for module in actor.modules():
         if isinstance(module, ProbabilisticTensorDictModule):
             module.default_interaction_type = InteractionType.DETERMINISTIC
+    if mirror_average:
+        check_mirror_average(path)
+        observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
+        actor = mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
     actor.env_config = env_cfg
     return actor.eval()
 
 
 def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[FallSpec] | str | Path | None = None, *,
              control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
-             **overrides: Any) -> dict[str, Any]:
+             mirror_average: bool = False, **overrides: Any) -> dict[str, Any]:
     """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
     ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
     task=evaluate`` does: impacts per Table 2 part, head HIC15, the computed rubric E1-E6.
@@ -110,8 +121,9 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     Returns the results.json dictionary (``results["cases"]["T0"]["head_hit"]``,
     ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
-    locked joints on the same falls under ``"baseline"``. ``overrides`` are ``env.*`` keys for a
-    policy that brings no env configuration of its own."""
+    locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
+    path (``load_controller``'s option). ``overrides`` are ``env.*`` keys for a policy that brings no
+    env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
     check_direction(direction)
@@ -125,10 +137,13 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
         cfg.controller.name = str(policy)
         controller = ev.make_controller(cfg)
     elif isinstance(policy, (str, Path)):
-        controller = ev.load_policy(policy, device)
+        controller = ev.load_policy(policy, device, mirror_average)
     elif isinstance(policy, TensorDictModuleBase) or callable(policy):
         env_cfg = getattr(policy, "env_config", None)
-        controller = ev.Controller("policy", "motors", _mean_action(policy), env_cfg=env_cfg)
+        from safefall.simulation.symmetry import MirrorAveraged
+
+        controller = ev.Controller("policy", "motors", _mean_action(policy), env_cfg=env_cfg,
+                                   mirror_average=isinstance(policy, MirrorAveraged))
     else:
         raise TypeError(f"policy must be a TorchRL module or callable, a controller path, or 'locked' / 'freed'; "
                         f"got {type(policy).__name__}")

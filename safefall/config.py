@@ -76,6 +76,7 @@ class ControllerConfig:
     name: str = MISSING  # locked | freed | policy
     stiffness: float = HOLD_STIFFNESS  # locked baseline: Nm/rad on the actuated joints (section 4.2)
     damping: float = HOLD_DAMPING  # locked baseline: Nms/rad
+    mirror_average: bool = False  # policy only, not in the thesis: act with the mean of the policy and its mirror image, (pi(o) + M_a pi(M_o o)) / 2, exactly mirror-symmetric (safefall/simulation/symmetry.py); for policies trained forward, backward or any
 
 
 @dataclass
@@ -360,6 +361,9 @@ def validate(cfg: Any) -> None:
         raise ConfigError("task=summarise needs summary_dir=DIR (a multirun directory holding results.json files)")
     if cfg.task.name in ("generalise", "noise", "render") and cfg.controller.name == "policy" and not cfg.checkpoint:
         raise ConfigError(f"task={cfg.task.name} controller=policy needs checkpoint=PATH")
+    if cfg.controller.get("mirror_average", False) and cfg.controller.name != "policy":
+        raise ConfigError(f"controller.mirror_average averages a trained policy with its mirror image; "
+                          f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
     positive("controller.stiffness", cfg.controller.stiffness, strict=False)
     positive("controller.damping", cfg.controller.damping, strict=False)
     positive("task.control_hz", cfg.task.control_hz)

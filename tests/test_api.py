@@ -62,3 +62,35 @@ def test_evaluate_takes_a_baseline_by_name():
     case = [c for c in safefall.test_cases("forward") if c.name == "T0"]
     results = safefall.evaluate("locked", "forward", cases=case)
     assert results["controller"] == "locked" and results["cases"]["T0"]["head_hit"]
+
+
+def test_a_mirror_averaged_controller_is_exactly_mirror_symmetric_and_says_so():
+    """load_controller(mirror_average=True): the shipped forward policy, averaged with its mirror
+    image, commands M_a a for the mirrored inputs M_o o; evaluate records the option."""
+    from tensordict import TensorDict
+
+    from safefall.simulation.env import policy_observation_keys
+    from safefall.simulation.model import default_humanoid
+    from safefall.simulation.symmetry import action_mirror, observation_mirror
+
+    policy = safefall.load_controller(ROOT / "controllers" / "forward", mirror_average=True)
+    h = default_humanoid()
+    m_in = observation_mirror(h, policy_observation_keys(bool(policy.env_config.observe_arms)))
+    td = safefall.make_env("forward", num_envs=4, seed=0, env=policy.env_config).reset().select("observation")
+    twin = TensorDict(observation=m_in(td["observation"]), batch_size=[4])
+    torch.testing.assert_close(action_mirror(h)(policy(td.clone())["action"]), policy(twin)["action"], atol=1e-6, rtol=0)
+    case = safefall.test_cases("forward")[:1]
+    assert safefall.evaluate(policy, "forward", cases=case)["mirror_average"] is True
+    assert "mirror_average" not in safefall.evaluate(ROOT / "controllers" / "forward", "forward", cases=case)
+
+
+def test_mirror_averaging_a_sideways_controller_is_refused_naming_the_valid_directions(tmp_path):
+    """A left-trained policy never saw a right fall's inputs, so its mirror image would act blind."""
+    import shutil
+
+    shutil.copy(ROOT / "controllers" / "forward" / "policy.pt", tmp_path / "policy.pt")
+    config = (ROOT / "controllers" / "forward" / "config.yaml").read_text()
+    (tmp_path / "config.yaml").write_text(config.replace("name: forward", "name: left"))
+    safefall.load_controller(tmp_path)  # loads as it is
+    with pytest.raises(ValueError, match="trained on left falls.*'forward', 'backward', 'any'"):
+        safefall.load_controller(tmp_path, mirror_average=True)

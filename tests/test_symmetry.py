@@ -94,3 +94,63 @@ def test_augmentation_mirrors_that_share_of_a_minibatch_and_keeps_rewards(fracti
     assert torch.equal(out["next", "observation"][flipped], m_in(original["next", "observation"])[flipped])
     assert torch.equal(out["observation"][~flipped], original["observation"][~flipped])
     assert torch.equal(out["next", "reward"], original["next", "reward"])
+
+
+def _random_actor(observe_arms: bool = False):
+    """An untrained SAC actor on the fall task's inputs: random weights, no symmetry of its own."""
+    from omegaconf import OmegaConf
+    from torchrl.data import Bounded
+
+    from safefall.config import AgentConfig
+    from safefall.learning.agent import make_sac_agent
+
+    torch.manual_seed(3)
+    n_in = len(observation_mirror(default_humanoid(), policy_observation_keys(observe_arms)).index)
+    return make_sac_agent(Bounded(-1, 1, shape=(8,)), torch.ones(n_in),
+                          OmegaConf.structured(AgentConfig(hidden_units=32)))[0]
+
+
+def test_a_mirror_averaged_policy_commands_the_mirror_image_of_what_it_commands_for_the_mirrored_input():
+    """a(M_o o) = M_a a(o) exactly for (pi(o) + M_a pi(M_o o)) / 2; the policy alone does not obey it."""
+    from torchrl.envs import ExplorationType, set_exploration_type
+
+    from safefall.simulation.symmetry import mirror_averaged
+
+    h, keys = default_humanoid(), policy_observation_keys(False)
+    m_in, m_out = observation_mirror(h, keys), action_mirror(h)
+    actor = _random_actor()
+    averaged = mirror_averaged(actor, h, keys)
+    o = torch.randn(16, len(m_in.index))
+    act = lambda policy, x: policy(TensorDict(observation=x, batch_size=[16])).get("action")  # noqa: E731
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        plain, plain_twin = act(actor, o), act(actor, m_in(o))
+        mean, mean_twin = act(averaged, o), act(averaged, m_in(o))
+    assert (m_out(plain) - plain_twin).abs().max() > 0.05
+    torch.testing.assert_close(m_out(mean), mean_twin, atol=1e-6, rtol=0)
+    torch.testing.assert_close(mean, 0.5 * (plain + m_out(plain_twin)), atol=1e-6, rtol=0)
+    assert mean.abs().max() <= 1.0
+
+
+def test_under_mirror_averaging_a_mirrored_fall_ends_as_the_mirror_image_of_the_fall():
+    """The mirrored fall hits the same parts at the same speeds under the averaged policy; under the
+    plain (random) policy the two falls end differently."""
+    from safefall.api import env_config
+    from safefall.reporting.evaluate import policy_controller, run_falls
+
+    fall = _random_arms_fall(25.0)
+    falls = [fall, mirror_fall(fall, load_model())]
+    env_cfg = env_config()
+    actor = _random_actor()
+
+    def outcome(mirror_average: bool):
+        results, _ = run_falls(env_cfg, policy_controller(actor, env_cfg=env_cfg, mirror_average=mirror_average),
+                               falls, control_hz=100.0, substeps=10, seed=0)
+        a, b = (results[f.name]["bodies"] for f in falls)
+        speed = lambda part: part["impact_velocity_mps"] or 0.0  # noqa: E731 (None: no impact)
+        return max(abs(speed(a[p]) - speed(b[p])) for p in a), a, b
+
+    gap_plain, _, _ = outcome(False)
+    gap_mean, a, b = outcome(True)
+    assert gap_plain > 0.05
+    assert gap_mean < 1e-3
+    assert {p for p in a if a[p]["hit"]} == {p for p in b if b[p]["hit"]}

@@ -26,6 +26,7 @@ from torchrl.envs.utils import step_mdp
 
 from safefall.config import as_dataclass, load_run_config
 from safefall.learning.factory import make_environment, zero_policy
+from safefall.simulation.env import policy_observation_keys
 from safefall.simulation.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.simulation.impacts import summarise
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
@@ -43,7 +44,8 @@ class Controller:
     ``env_cfg``, when set, is the environment configuration the controller was trained with
     (a shipped policy is evaluated in the env it learned in, whatever the caller's defaults).
     ``env_overrides`` are env keys the controller fixes whatever env it runs in (freed joints
-    have no hold residual, even beside a run trained with one)."""
+    have no hold residual, even beside a run trained with one). ``mirror_average``: see
+    ``policy_controller``."""
 
     name: str
     actuation: str  # "motors" or "locked" (FallEnv)
@@ -52,15 +54,30 @@ class Controller:
     damping: float = HOLD_DAMPING
     env_cfg: Any = None
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    mirror_average: bool = False  # a policy acting with the mean of itself and its mirror image
+
+    def record(self) -> dict[str, Any]:
+        """What results.json and sweep files say about the controller."""
+        return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {})}
 
     def runs_in(self, env_cfg: Any) -> Any:
         """The env configuration this controller runs in, given the caller's: ``env_overrides`` applied."""
         return OmegaConf.merge(env_cfg, self.env_overrides) if self.env_overrides else env_cfg
 
 
-def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None) -> Controller:
-    """A SAC actor's mean action (tanh of the Gaussian's mean), as the thesis tests it (4.2)."""
+def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None,
+                      mirror_average: bool = False) -> Controller:
+    """A SAC actor's mean action (tanh of the Gaussian's mean), as the thesis tests it (4.2).
+
+    ``mirror_average``: act with the mean of the actor and its mirror image
+    (:class:`~safefall.simulation.symmetry.MirrorAveraged`, not in the thesis), so a mirrored
+    fall gets exactly the mirrored commands; results and sweeps record ``"mirror_average": true``."""
     device = torch.device(device)
+    if mirror_average:
+        from safefall.simulation.symmetry import mirror_averaged
+
+        observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
+        actor = mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
 
     @torch.no_grad()
     def act(td: TensorDictBase) -> TensorDictBase:
@@ -68,7 +85,7 @@ def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = 
             out = actor(td.select("observation").to(device))
         return td.set("action", out.get("action").to(td.device))
 
-    return Controller("policy", "motors", act, env_cfg=env_cfg)
+    return Controller("policy", "motors", act, env_cfg=env_cfg, mirror_average=mirror_average)
 
 
 def load_actor(path: str | Path, device: str | torch.device = "cpu"):
@@ -97,10 +114,29 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     return actor, env_cfg
 
 
-def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Controller:
-    """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``)."""
+def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool = False) -> Controller:
+    """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
+
+    ``mirror_average`` (see ``policy_controller``) is refused for a policy trained on left or right
+    falls: its mirror image would act on falls it never saw."""
     actor, env_cfg = load_actor(path, device)
-    return policy_controller(actor, device, env_cfg)
+    if mirror_average:
+        check_mirror_average(path)
+    return policy_controller(actor, device, env_cfg, mirror_average)
+
+
+def check_mirror_average(path: str | Path) -> None:
+    """Refuse test-time mirror averaging for a policy whose training falls are not mirror-invariant."""
+    from safefall.simulation.symmetry import MIRROR_INVARIANT
+
+    path = Path(path)
+    config = (path if path.is_dir() else path.parent) / "config.yaml"
+    if not config.is_file():
+        return  # no record of the training direction: the caller's responsibility
+    direction = load_run_config(config).direction.name
+    if direction not in MIRROR_INVARIANT:
+        raise ValueError(f"controller.mirror_average: {path} was trained on {direction} falls, whose mirror "
+                         f"images it never saw; valid for policies trained on {list(MIRROR_INVARIANT)}")
 
 
 def make_controller(cfg: Any) -> Controller:
@@ -114,7 +150,7 @@ def make_controller(cfg: Any) -> Controller:
     if name == "freed":
         return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
     if name == "policy":
-        return load_policy(cfg.checkpoint, cfg.device)
+        return load_policy(cfg.checkpoint, cfg.device, bool(cfg.controller.get("mirror_average", False)))
     raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
 
 
@@ -209,7 +245,7 @@ def evaluate_controller(cfg: Any, controller: Controller, falls: list[FallSpec])
                                     cases[side[i].name]["head_hit"], rubric_cfg)
         case["timeseries"] = decimate(series[i], every)
         out[fall.name] = case
-    return {"controller": controller.name, "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
+    return {**controller.record(), "direction": cfg.direction.name, "control_hz": float(cfg.task.control_hz),
             "seed": int(cfg.seed), "cases": out, "summary": summary(out)}
 
 

@@ -102,7 +102,7 @@ def generalise(cfg: Any, controller: Controller) -> dict[str, Any]:
                      "head_impact_velocity_mps": head["impact_velocity_mps"] or 0.0,
                      "head_hic15": head["hic15"], "head_peak_acceleration_g": head["peak_acceleration_g"]})
     hits = sum(r["head_hit"] for r in rows)
-    return {"controller": controller.name, "control_hz": float(cfg.task.control_hz), **grid, "falls": rows,
+    return {**controller.record(), "control_hz": float(cfg.task.control_hz), **grid, "falls": rows,
             "summary": {"falls": len(rows), "head_hits": hits, "head_hit_rate": hits / len(rows)},
             "wall_clock_s": wall}
 
@@ -147,7 +147,7 @@ def noise_robustness(cfg: Any, controller: Controller) -> dict[str, Any]:
                 "impact_velocity_mps": {"mean": float(vels.mean()), "min": float(vels.min()), "max": float(vels.max())},
             }
         out[c.name] = entry
-    return {"controller": controller.name, "direction": cfg.direction.name, "noise_fraction": float(cfg.noise.fraction),
+    return {**controller.record(), "direction": cfg.direction.name, "noise_fraction": float(cfg.noise.fraction),
             "draws": draws, "cases": out, "noise_free_summary": summary(clean)}
 
 

@@ -11,7 +11,9 @@ Every reward term of 4.1.3 (impacts, energy, head height, actuation cost) is inv
 reflection, so a stored transition (o, a, r, o') has a mirror twin (M_o o, M_a a, r, M_o o') that
 the same physics would produce. ``train.mirror_fraction`` (off by default) trains on those twins
 (:class:`~safefall.learning.replay.MirrorAugmentation`), the symmetry augmentation of
-Abdolhosseini et al. (2019) and Mittal et al. (2024) for legged robots.
+Abdolhosseini et al. (2019) and Mittal et al. (2024) for legged robots. Augmentation does not make
+the learned policy mirror-equivariant; :class:`MirrorAveraged` does, at test time
+(``controller.mirror_average``): it acts with the mean of the policy and its mirror image.
 
 The maps are signed permutations derived from the compiled model, not written by hand:
 
@@ -30,6 +32,8 @@ from typing import Sequence
 import mujoco
 import numpy as np
 import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 
 from safefall.simulation.falls import FallSpec
 from safefall.simulation.model import ACTUATED_JOINTS, COCONTRACTED_JOINTS, IMU_SITES, Humanoid
@@ -76,8 +80,10 @@ class SignedPermutation:
     sign: torch.Tensor
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        sign = self.sign if self.sign.dtype == x.dtype else self.sign.to(x.dtype)
-        return torch.index_select(x, -1, self.index) * sign  # index_select: 6x fancy indexing's speed
+        sign, index = self.sign, self.index
+        if sign.dtype != x.dtype or sign.device != x.device:
+            sign, index = sign.to(device=x.device, dtype=x.dtype), index.to(x.device)
+        return torch.index_select(x, -1, index) * sign  # index_select: 6x fancy indexing's speed
 
 
 def _signed(parts: list[tuple[np.ndarray, np.ndarray]]) -> SignedPermutation:
@@ -123,3 +129,34 @@ def mirror_fall(spec: FallSpec, model: mujoco.MjModel) -> FallSpec:
     arms = {COCONTRACTED_JOINTS[i]: float(sign[i] * spec.arms[COCONTRACTED_JOINTS[index[i]]])
             for i in range(len(COCONTRACTED_JOINTS)) if COCONTRACTED_JOINTS[index[i]] in spec.arms}
     return replace(spec, name=f"{spec.name} mirrored", direction_deg=-spec.direction_deg, arms=arms)
+
+
+class MirrorAveraged(TensorDictModuleBase):
+    """The policy made mirror-equivariant at test time (not in the thesis):
+    ``a(o) = (pi(o) + M_a pi(M_o o)) / 2``.
+
+    Because ``M_o`` and ``M_a`` are their own inverses, ``a(M_o o) = M_a a(o)`` holds exactly: the
+    mirrored fall gets the mirrored commands and the same outcome, which a policy trained with
+    ``train.mirror_fraction`` only approximates (it still treats left and right differently).
+    Averaging two tanh-squashed commands stays within the motors' [-1, 1]. Meaningful for
+    policies trained on a mirror-invariant distribution (``MIRROR_INVARIANT``): a left-trained
+    policy never saw the mirrored (right) inputs. Both inputs go through ``policy`` as one batch."""
+
+    def __init__(self, policy, observation_mirror: SignedPermutation, action_mirror: SignedPermutation,
+                 observation_key: str = "observation", action_key: str = "action") -> None:
+        super().__init__()
+        self.policy, self.observation_mirror, self.action_mirror = policy, observation_mirror, action_mirror
+        self.in_keys, self.out_keys = [observation_key], [action_key]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        (obs_key,), (act_key,) = self.in_keys, self.out_keys
+        obs = tensordict.get(obs_key)
+        pair = TensorDict({obs_key: torch.stack([obs, self.observation_mirror(obs)])},
+                          batch_size=[2, *tensordict.batch_size], device=obs.device)
+        action = self.policy(pair).get(act_key)
+        return tensordict.set(act_key, 0.5 * (action[0] + self.action_mirror(action[1])))
+
+
+def mirror_averaged(policy, humanoid: Humanoid, observation_keys: Sequence[str]) -> MirrorAveraged:
+    """:class:`MirrorAveraged` of ``policy`` with the maps of ``humanoid`` and its input ``observation_keys``."""
+    return MirrorAveraged(policy, observation_mirror(humanoid, observation_keys), action_mirror(humanoid))
