@@ -82,7 +82,7 @@ def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
 test_cases.__test__ = False  # a library function, not a pytest test
 
 
-def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool = False) -> TensorDictModuleBase:
+def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool | None = None) -> TensorDictModuleBase:
     """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
     policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
     (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
@@ -93,8 +93,9 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
 
     ``mirror_average=True`` wraps it as ``MirrorAveraged`` (not in the thesis): the mean of the
     policy and its mirror image, exactly mirror-symmetric; for policies trained forward, backward
-    or any (refused for left and right)."""
-    from safefall.reporting.evaluate import check_mirror_average, load_actor
+    or any (refused for left and right). None (the default) takes the folder's own choice
+    (``controller.mirror_average`` in its config.yaml), False the policy alone."""
+    from safefall.reporting.evaluate import load_actor, resolve_mirror_average
     from safefall.simulation.env import policy_observation_keys
     from safefall.simulation.model import default_humanoid
     from safefall.simulation.symmetry import mirror_averaged
@@ -103,8 +104,7 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
     for module in actor.modules():
         if isinstance(module, ProbabilisticTensorDictModule):
             module.default_interaction_type = InteractionType.DETERMINISTIC
-    if mirror_average:
-        check_mirror_average(path)
+    if resolve_mirror_average(path, mirror_average):
         observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
         actor = mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
     actor.env_config = env_cfg
@@ -113,7 +113,7 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
 
 def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[FallSpec] | str | Path | None = None, *,
              control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
-             mirror_average: bool = False, **overrides: Any) -> dict[str, Any]:
+             mirror_average: bool | None = None, **overrides: Any) -> dict[str, Any]:
     """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
     ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
     task=evaluate`` does: impacts per Table 2 part, head HIC15, the computed rubric E1-E6.
@@ -122,7 +122,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
     locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
-    path (``load_controller``'s option). ``overrides`` are ``env.*`` keys for a policy that brings no
+    path (``load_controller``'s option; None: the folder's choice). ``overrides`` are ``env.*`` keys for a policy that brings no
     env configuration of its own."""
     from safefall.reporting import evaluate as ev
 

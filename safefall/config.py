@@ -76,7 +76,7 @@ class ControllerConfig:
     name: str = MISSING  # locked | freed | policy
     stiffness: float = HOLD_STIFFNESS  # locked baseline: Nm/rad on the actuated joints (section 4.2)
     damping: float = HOLD_DAMPING  # locked baseline: Nms/rad
-    mirror_average: bool = False  # policy only, not in the thesis: act with the mean of the policy and its mirror image, (pi(o) + M_a pi(M_o o)) / 2, exactly mirror-symmetric (safefall/simulation/symmetry.py); for policies trained forward, backward or any
+    mirror_average: Optional[bool] = None  # policy only, not in the thesis: act with the mean of the policy and its mirror image, (pi(o) + M_a pi(M_o o)) / 2, exactly mirror-symmetric (safefall/simulation/symmetry.py); for policies trained forward, backward or any; null = the checkpoint folder's own choice (its config.yaml), off if it names none
 
 
 @dataclass

@@ -94,3 +94,20 @@ def test_mirror_averaging_a_sideways_controller_is_refused_naming_the_valid_dire
     safefall.load_controller(tmp_path)  # loads as it is
     with pytest.raises(ValueError, match="trained on left falls.*'forward', 'backward', 'any'"):
         safefall.load_controller(tmp_path, mirror_average=True)
+
+
+def test_a_controller_folder_that_records_mirror_averaging_loads_averaged_unless_told_otherwise(tmp_path):
+    """controller.mirror_average in a folder's config.yaml is how that controller acts (and was
+    measured); an explicit False still gives the policy alone."""
+    import shutil
+
+    from safefall.simulation.symmetry import MirrorAveraged
+
+    shutil.copy(ROOT / "controllers" / "forward" / "policy.pt", tmp_path / "policy.pt")
+    config = (ROOT / "controllers" / "forward" / "config.yaml").read_text()
+    (tmp_path / "config.yaml").write_text(config.replace("controller:\n  name: locked",
+                                                         "controller:\n  name: policy\n  mirror_average: true"))
+    assert isinstance(safefall.load_controller(tmp_path), MirrorAveraged)
+    assert load_policy(tmp_path).mirror_average
+    assert not isinstance(safefall.load_controller(tmp_path, mirror_average=False), MirrorAveraged)
+    assert not isinstance(safefall.load_controller(ROOT / "controllers" / "backward"), MirrorAveraged)

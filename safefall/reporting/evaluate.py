@@ -114,29 +114,31 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     return actor, env_cfg
 
 
-def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool = False) -> Controller:
+def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None) -> Controller:
     """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
 
-    ``mirror_average`` (see ``policy_controller``) is refused for a policy trained on left or right
-    falls: its mirror image would act on falls it never saw."""
+    ``mirror_average`` (see ``policy_controller``): None takes the folder's own choice
+    (``controller.mirror_average`` in its config.yaml; off if absent), so a shipped controller acts
+    as it was measured. Refused for a policy trained on left or right falls: its mirror image
+    would act on falls it never saw."""
     actor, env_cfg = load_actor(path, device)
-    if mirror_average:
-        check_mirror_average(path)
-    return policy_controller(actor, device, env_cfg, mirror_average)
+    return policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
 
 
-def check_mirror_average(path: str | Path) -> None:
-    """Refuse test-time mirror averaging for a policy whose training falls are not mirror-invariant."""
+def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
+    """Whether the policy at ``path`` acts mirror-averaged: ``requested``, or the folder's config.yaml
+    when None; True is refused for a policy whose training falls are not mirror-invariant."""
     from safefall.simulation.symmetry import MIRROR_INVARIANT
 
     path = Path(path)
     config = (path if path.is_dir() else path.parent) / "config.yaml"
-    if not config.is_file():
-        return  # no record of the training direction: the caller's responsibility
-    direction = load_run_config(config).direction.name
-    if direction not in MIRROR_INVARIANT:
-        raise ValueError(f"controller.mirror_average: {path} was trained on {direction} falls, whose mirror "
+    run = load_run_config(config) if config.is_file() else None
+    if requested is None:
+        requested = bool(run is not None and run.get("controller", {}).get("mirror_average") or False)
+    if requested and run is not None and run.direction.name not in MIRROR_INVARIANT:
+        raise ValueError(f"controller.mirror_average: {path} was trained on {run.direction.name} falls, whose mirror "
                          f"images it never saw; valid for policies trained on {list(MIRROR_INVARIANT)}")
+    return bool(requested)
 
 
 def make_controller(cfg: Any) -> Controller:
@@ -150,7 +152,7 @@ def make_controller(cfg: Any) -> Controller:
     if name == "freed":
         return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
     if name == "policy":
-        return load_policy(cfg.checkpoint, cfg.device, bool(cfg.controller.get("mirror_average", False)))
+        return load_policy(cfg.checkpoint, cfg.device, cfg.controller.get("mirror_average"))
     raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
 
 
