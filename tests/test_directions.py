@@ -112,3 +112,12 @@ def test_cli_names_a_policy_by_the_checkpoint_its_sweep_records(tmp_path, capsys
     b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
     main([str(a), "--baseline", str(b)])
     assert "any-mirror-seed2 against locked" in capsys.readouterr().out
+
+
+def test_cli_says_when_the_policy_acted_mirror_averaged(tmp_path, capsys):
+    a, b = tmp_path / "generalise_policy.json", tmp_path / "generalise_locked.json"
+    a.write_text(json.dumps(_sweep("policy", lambda p, d, s: d == 90)
+                            | {"checkpoint": str(tmp_path / "fwd"), "mirror_average": True}))
+    b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
+    main([str(a), "--baseline", str(b)])
+    assert "fwd mirror-averaged against locked" in capsys.readouterr().out

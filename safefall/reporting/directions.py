@@ -187,7 +187,8 @@ def _load(path: Path, parser: argparse.ArgumentParser) -> dict[str, Any]:
         # the checkpoint's, which the sweep records, else the sweep's own (sweeps written before it did)
         folder = Path(sweep["checkpoint"]) if sweep.get("checkpoint") else path.resolve().parent
         folder = folder.parent if folder.suffix == ".pt" else folder
-        sweep = {**sweep, "controller": run_label(folder)}
+        label = run_label(folder) + (" mirror-averaged" if sweep.get("mirror_average") else "")
+        sweep = {**sweep, "controller": label}
     return sweep
 
 
