@@ -81,7 +81,8 @@ def test_a_mirror_averaged_controller_is_exactly_mirror_symmetric_and_says_so():
     torch.testing.assert_close(action_mirror(h)(policy(td.clone())["action"]), policy(twin)["action"], atol=1e-6, rtol=0)
     case = safefall.test_cases("forward")[:1]
     assert safefall.evaluate(policy, "forward", cases=case)["mirror_average"] is True
-    assert "mirror_average" not in safefall.evaluate(ROOT / "controllers" / "forward", "forward", cases=case)
+    assert "mirror_average" not in safefall.evaluate(ROOT / "controllers" / "forward", "forward", cases=case,
+                                                      mirror_average=False)
 
 
 def test_mirror_averaging_a_sideways_controller_is_refused_naming_the_valid_directions(tmp_path):
@@ -90,7 +91,8 @@ def test_mirror_averaging_a_sideways_controller_is_refused_naming_the_valid_dire
 
     shutil.copy(ROOT / "controllers" / "forward" / "policy.pt", tmp_path / "policy.pt")
     config = (ROOT / "controllers" / "forward" / "config.yaml").read_text()
-    (tmp_path / "config.yaml").write_text(config.replace("name: forward", "name: left"))
+    config = config.replace("name: forward", "name: left").replace("mirror_average: true", "mirror_average: false")
+    (tmp_path / "config.yaml").write_text(config)
     safefall.load_controller(tmp_path)  # loads as it is
     with pytest.raises(ValueError, match="trained on left falls.*'forward', 'backward', 'any'"):
         safefall.load_controller(tmp_path, mirror_average=True)
@@ -105,9 +107,11 @@ def test_a_controller_folder_that_records_mirror_averaging_loads_averaged_unless
 
     shutil.copy(ROOT / "controllers" / "forward" / "policy.pt", tmp_path / "policy.pt")
     config = (ROOT / "controllers" / "forward" / "config.yaml").read_text()
-    (tmp_path / "config.yaml").write_text(config.replace("controller:\n  name: locked",
-                                                         "controller:\n  name: policy\n  mirror_average: true"))
+    (tmp_path / "config.yaml").write_text(config)  # controller: {name: policy, mirror_average: true}
+    assert "mirror_average: true" in config
     assert isinstance(safefall.load_controller(tmp_path), MirrorAveraged)
     assert load_policy(tmp_path).mirror_average
     assert not isinstance(safefall.load_controller(tmp_path, mirror_average=False), MirrorAveraged)
-    assert not isinstance(safefall.load_controller(ROOT / "controllers" / "backward"), MirrorAveraged)
+    assert isinstance(safefall.load_controller(ROOT / "controllers" / "backward"), MirrorAveraged)  # its config says so
+    (tmp_path / "config.yaml").write_text(config.replace("  mirror_average: true\n", ""))  # a folder that names none
+    assert not isinstance(safefall.load_controller(tmp_path), MirrorAveraged)

@@ -14,7 +14,8 @@ def test_the_shipped_backward_controller_scores_as_its_files_say():
     """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
     torso/waist contact, validation 0.031 (8 of 256) at its selected checkpoint and 0.051 (13 of
     256) at its last, within the bar's 0.05 and its hold of 0.05, the motors driving their joints
-    at no more than the 10 rad/s no-load speed, and E4 2.3 below the thesis's 3.0."""
+    at no more than the 10 rad/s no-load speed, and E4 2.8 (mirror-averaged, as it ships) below the
+    thesis's 3.0."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
     assert card["validation_selected"] == pytest.approx(8 / 256)

@@ -70,8 +70,9 @@ direction:
   name: forward
   min_entropy: 0.0
   thesis_steps: 874400
-controller:
-  name: locked
+controller:  # how the shipped controller acts: the policy averaged with its mirror image (controller.mirror_average; training ran with name: locked, unused by training)
+  name: policy
+  mirror_average: true
   stiffness: 75.0
   damping: 2.5
 task:
