@@ -101,3 +101,14 @@ def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_pa
             assert sub[key] == own[d][key], (d, key)
     assert "E2" in card["by_direction"]["backward"]["misses"]
     assert "any [forward]" in format_scorecards([card])
+
+
+def test_a_mirror_averaged_controller_is_marked_so(tmp_path):
+    """The cases of a mirror-averaged controller are the average's; its curve is the policy's alone."""
+    run = _backward_copy(tmp_path)
+    assert scorecard(run)["mirror_average"]  # the shipped folder acts mirror-averaged
+    assert "(mirror avg)" in format_scorecards([scorecard(run)])
+    results = json.loads((run / "results.json").read_text())
+    del results["mirror_average"]
+    (run / "results.json").write_text(json.dumps(results))
+    assert "(mirror avg)" not in format_scorecards([scorecard(run)])

@@ -102,6 +102,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
     card = _card(str(folder), r["direction"], r["controller"], cases, base, _no_load_speed(folder))
+    card["mirror_average"] = bool(r.get("mirror_average", False))  # the cases' commands; curve.json's are the policy's alone
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -167,7 +168,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else ""),
+            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + (" (mirror avg)" if c.get("mirror_average") else ""),
             c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
@@ -181,6 +182,9 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
             "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
+    if any(c.get("mirror_average") for c in cards):
+        foot += ("; (mirror avg): the cases were run mirror-averaged (controller.mirror_average), the validation "
+                 "rates by the policy alone, as training selected it")
     return format_rows(header, rows, foot, markdown)
 
 
