@@ -95,18 +95,14 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
     policy and its mirror image, exactly mirror-symmetric; for policies trained forward, backward
     or any (refused for left and right). None (the default) takes the folder's own choice
     (``controller.mirror_average`` in its config.yaml), False the policy alone."""
-    from safefall.reporting.evaluate import load_actor, resolve_mirror_average
-    from safefall.simulation.env import policy_observation_keys
-    from safefall.simulation.model import default_humanoid
-    from safefall.simulation.symmetry import mirror_averaged
+    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_mirror_average
 
     actor, env_cfg = load_actor(path, device)
     for module in actor.modules():
         if isinstance(module, ProbabilisticTensorDictModule):
             module.default_interaction_type = InteractionType.DETERMINISTIC
     if resolve_mirror_average(path, mirror_average):
-        observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
-        actor = mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
+        actor = mirror_averaged_actor(actor, env_cfg)
     actor.env_config = env_cfg
     return actor.eval()
 

@@ -74,10 +74,7 @@ def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = 
     fall gets exactly the mirrored commands; results and sweeps record ``"mirror_average": true``."""
     device = torch.device(device)
     if mirror_average:
-        from safefall.simulation.symmetry import mirror_averaged
-
-        observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
-        actor = mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
+        actor = mirror_averaged_actor(actor, env_cfg)
 
     @torch.no_grad()
     def act(td: TensorDictBase) -> TensorDictBase:
@@ -86,6 +83,15 @@ def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = 
         return td.set("action", out.get("action").to(td.device))
 
     return Controller("policy", "motors", act, env_cfg=env_cfg, mirror_average=mirror_average)
+
+
+def mirror_averaged_actor(actor, env_cfg: Any = None):
+    """``actor`` as :class:`~safefall.simulation.symmetry.MirrorAveraged`, with the mirror maps of the
+    inputs it was trained on (``env_cfg.observe_arms``; the defaults' without an env config)."""
+    from safefall.simulation.symmetry import mirror_averaged
+
+    observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
+    return mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
 
 
 def load_actor(path: str | Path, device: str | torch.device = "cpu"):
@@ -134,7 +140,7 @@ def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
     config = (path if path.is_dir() else path.parent) / "config.yaml"
     run = load_run_config(config) if config.is_file() else None
     if requested is None:
-        requested = bool(run is not None and run.get("controller", {}).get("mirror_average") or False)
+        requested = bool(run is not None and run.controller.get("mirror_average"))
     if requested and run is not None and run.direction.name not in MIRROR_INVARIANT:
         raise ValueError(f"controller.mirror_average: {path} was trained on {run.direction.name} falls, whose mirror "
                          f"images it never saw; valid for policies trained on {list(MIRROR_INVARIANT)}")
