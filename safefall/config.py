@@ -137,6 +137,7 @@ class TrainConfig:
     demos: Optional[str] = None  # not in the thesis: an oracle JSON (python -m safefall.reporting.oracle forward --seed 1 --json F) whose head-safe falls are replayed into a second buffer (safefall/learning/demos.py); None = off
     demo_fraction: float = 0.5  # share of every minibatch drawn from the demonstrations (RLPD's symmetric sampling)
     mirror_fraction: float = 0.0  # not in the thesis: share of every minibatch replaced by its mirror twins, reflected through the pilot's sagittal plane (safefall/simulation/symmetry.py; 0.5 = the buffer's falls and their mirror images alike); forward, backward and any only (a left fall mirrors to a right one); 0 = off
+    mirror_average: bool = False  # not in the thesis: validate, select and finally evaluate the policy averaged with its mirror image (controller.mirror_average), so the checkpoint kept is the best of the averaged policies, the controller that ships; the run folder's policy then acts averaged by default. forward, backward and any only; False = the policy alone, as the thesis selects
     init_from: Optional[str] = None  # not in the thesis: start the learner's weights (actor, critics, their targets, temperature, policy average, Adam state) from another run's last checkpoint (its run dir or checkpoints/last.pt); the replay buffer, step counts and validation record start fresh. A curriculum: train direction=forward, then direction=any from it. None = off
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
@@ -334,6 +335,12 @@ def validate(cfg: Any) -> None:
             raise ConfigError(f"train.mirror_fraction reflects a {cfg.direction.name} fall into a "
                               f"{'right' if cfg.direction.name == 'left' else 'left'} one, off the training "
                               f"distribution; valid directions with it: {list(MIRROR_INVARIANT)}")
+    if t.get("mirror_average", False):
+        if cfg.env.kind != "fall":
+            raise ConfigError("train.mirror_average validates the policy on mirrored falls; it works with env=fall only")
+        if cfg.direction.name not in MIRROR_INVARIANT:
+            raise ConfigError(f"train.mirror_average would act on the mirror images of {cfg.direction.name} falls, "
+                              f"which training never sees; valid directions with it: {list(MIRROR_INVARIANT)}")
     if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:
         found = training_checkpoint(t.init_from)
         if not found.is_file():

@@ -83,6 +83,12 @@ def test_caps_temporal_smoothness_with_n_step_transitions_is_rejected(make_cfg):
     validate(make_cfg("agent.n_step=3", "agent.loss=fused", "agent.caps_spatial=0.5"))
 
 
+def test_mirror_averaged_selection_on_a_sideways_direction_is_refused_naming_the_valid_ones(make_cfg):
+    with pytest.raises(ConfigError, match=r"train\.mirror_average.*right falls.*\['forward', 'backward', 'any'\]"):
+        validate(make_cfg("direction=right", "train.mirror_average=true"))
+    validate(make_cfg("direction=backward", "train.mirror_average=true"))
+
+
 def test_mirror_augmentation_on_a_sideways_direction_is_refused_naming_the_valid_ones(make_cfg):
     """A left fall reflected is a right fall: off the left training distribution."""
     with pytest.raises(ConfigError, match=r"left fall into a right one.*\['forward', 'backward', 'any'\]"):

@@ -237,6 +237,29 @@ def test_mirror_augmentation_trains_on_the_mirror_twins_of_stored_falls(make_cfg
     assert (twins.unsqueeze(1) == stored.unsqueeze(0)).all(-1).any(-1).all()
 
 
+def test_mirror_averaged_selection_validates_and_ships_the_averaged_policy(make_cfg, tmp_path, monkeypatch):
+    """train.mirror_average: every validation and the final evaluation act with the policy averaged
+    with its mirror image, and the run folder's policy acts averaged when loaded by default."""
+    import safefall.learning.train as train_module
+    from safefall.reporting.evaluate import load_policy
+    made = []
+
+    def recording(*args, **kwargs):
+        controller = policy_controller(*args, **kwargs)
+        made.append(controller.mirror_average)
+        return controller
+
+    policy_controller = train_module.policy_controller
+    monkeypatch.setattr(train_module, "policy_controller", recording)
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(make_cfg(*small(tmp_path, "train.mirror_average=true", "train.steps=150",
+                                    "train.validate_every_steps=60")), run)
+    assert len(made) >= 3 and all(made)  # two or more validations, then the nine cases
+    assert results["mirror_average"] is True
+    assert load_policy(run).mirror_average and not load_policy(run, mirror_average=False).mirror_average
+
+
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()

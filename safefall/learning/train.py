@@ -3,7 +3,8 @@
 Reads top-down like TorchRL's sota SAC script: environment, agent, loss, buffer, collector,
 then the loop: collect a batch, write it (the writer rewrites finished episodes), one SAC
 update per environment step, log, and at episode boundaries validate and checkpoint. Every
-``train.validate_every_steps`` the policy's mean action is scored on validation falls
+``train.validate_every_steps`` the policy's mean action (with ``train.mirror_average``, its mean with
+its mirror image) is scored on validation falls
 (:mod:`safefall.reporting.validation`); the best one is the policy that ships. With
 ``agent.policy_average_tau > 0`` that policy is a Polyak average of the actor's weights
 (:class:`safefall.learning.agent.PolicyAverage`), not the actor the collector acts with. At the end it is evaluated on
@@ -176,7 +177,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
                                                       or done):
             state["elapsed_s"] = time.perf_counter() - t_start
-            row = _validate(validator, average.module, device, state, window)
+            row = _validate(validator, average.module, device, state, window, cfg)
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
@@ -207,7 +208,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                          "episodes": state["episodes"], "wall_clock_s": state["elapsed_s"],
                                          "selected": state["best"], "demos": demo_info}}
     if fall and cfg.train.evaluate_at_end:
-        evaluation = evaluate(cfg, policy_controller(shipped, device))
+        evaluation = evaluate(cfg, policy_controller(shipped, device, cfg.env, bool(cfg.train.get("mirror_average", False))))
         evaluation["train"] = results["train"]
         write_json_atomic(run_dir / "results.json", evaluation)
         print(format_table(evaluation))
@@ -295,9 +296,10 @@ def make_update(loss, optimizer, target_update, compile: bool = False, order: st
     return update
 
 
-def _validate(validator: Validator, actor, device, state: dict, window: dict[str, deque]) -> dict[str, Any]:
-    """Score the mean action, append the learning-curve row, keep the actor if it is the best."""
-    score = validator(policy_controller(actor, device))
+def _validate(validator: Validator, actor, device, state: dict, window: dict[str, deque], cfg: Any) -> dict[str, Any]:
+    """Score the mean action (mirror-averaged with ``train.mirror_average``), append the
+    learning-curve row, keep the actor if it is the best."""
+    score = validator(policy_controller(actor, device, cfg.env, bool(cfg.train.get("mirror_average", False))))
     best = state["best"]
     is_best = score.better_than(None if best is None else Score(best["validation_head_hit_rate"],
                                                                 best["validation_head_velocity_mps"], 0, 0))

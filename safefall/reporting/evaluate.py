@@ -133,14 +133,16 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_ave
 
 def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
     """Whether the policy at ``path`` acts mirror-averaged: ``requested``, or the folder's config.yaml
-    when None; True is refused for a policy whose training falls are not mirror-invariant."""
+    when None (``controller.mirror_average``, else ``train.mirror_average``: a run that selected its
+    checkpoint averaged acts averaged); True is refused for a policy whose training falls are not mirror-invariant."""
     from safefall.simulation.symmetry import MIRROR_INVARIANT
 
     path = Path(path)
     config = (path if path.is_dir() else path.parent) / "config.yaml"
     run = load_run_config(config) if config.is_file() else None
-    if requested is None:
-        requested = bool(run is not None and run.controller.get("mirror_average"))
+    if requested is None and run is not None:  # a shipped folder's controller.mirror_average, else train.mirror_average
+        chosen = run.controller.get("mirror_average")
+        requested = chosen if chosen is not None else run.train.get("mirror_average", False)
     if requested and run is not None and run.direction.name not in MIRROR_INVARIANT:
         raise ValueError(f"controller.mirror_average: {path} was trained on {run.direction.name} falls, whose mirror "
                          f"images it never saw; valid for policies trained on {list(MIRROR_INVARIANT)}")
