@@ -3,7 +3,8 @@
     python benchmarks/update_speed.py [--units 512 256] [--updates 200] [--threads 2]
 
 "safefall" (``agent.loss=torchrl``), "fused" (``agent.loss=fused``) and, with ``--compile``,
-"compiled" (``agent.compile=true``) are exactly what ``safefall.learning.train`` does per update: sample a
+"compiled" (``agent.compile=true``) and, with ``--crossq``, "crossq" (``agent.loss=crossq``, timed against
+"manual v2", the forward preset's update) are exactly what ``safefall.learning.train`` does per update: sample a
 batch from the replay buffer (TorchRL ``ReplayBuffer``), the loss forward (``SACLoss`` v1, or
 ``safefall/learning/fused_sac.py``), one backward, one Adam step, the Polyak update. "bare" is the same SAC
 v1 update written in plain PyTorch on the same networks (the actor, two Q-nets, value and value
@@ -39,8 +40,9 @@ def fake_transitions(n: int) -> TensorDict:
                        ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
 
 
-def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False, loss_kind: str = "torchrl") -> float:
-    cfg = OmegaConf.merge(cfg, {"loss": loss_kind})
+def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False, loss_kind: str = "torchrl",
+                  version: str | None = None) -> float:
+    cfg = OmegaConf.merge(cfg, {"loss": loss_kind, **({"version": version} if version else {})})
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, target = make_loss_module(actor, qvalue, value, cfg, ACT, 0.0)
     opt = make_optimizer(loss, cfg)
@@ -141,13 +143,16 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--compile", action="store_true", help="also time agent.compile=true (compiles ~1 min each)")
+    parser.add_argument("--crossq", action="store_true",
+                        help="also time agent.loss=crossq against agent.loss=manual, both SAC v2 (no V; crossq has no targets)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     data = fake_transitions(20000)
     print(f"threads={args.threads} batch={args.batch_size} updates={args.updates}")
     print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s} {'fused ms':>9s} {'ratio':>6s}"
-          + f" {'manual ms':>10s} {'ratio':>6s}" + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else ""))
+          + f" {'manual ms':>10s} {'ratio':>6s}" + (f" {'compiled ms':>12s} {'ratio':>6s}" if args.compile else "")
+          + (f" {'manual v2 ms':>13s} {'crossq ms':>10s} {'/ manual v2':>11s}" if args.crossq else ""))
     for units in args.units:
         cfg = OmegaConf.structured(AgentConfig(hidden_units=units, batch_size=args.batch_size))
         ours = time_safefall(cfg, data, args.updates)
@@ -159,6 +164,10 @@ def main() -> None:
         if args.compile:
             compiled = time_safefall(cfg, data, args.updates, compile=True)
             line += f" {compiled * 1e3:12.2f} {compiled / bare:6.2f}"
+        if args.crossq:
+            manual2 = time_safefall(cfg, data, args.updates, loss_kind="manual", version="v2")
+            crossq = time_safefall(cfg, data, args.updates, loss_kind="crossq", version="v2")
+            line += f" {manual2 * 1e3:13.2f} {crossq * 1e3:10.2f} {crossq / manual2:11.2f}"
         print(line, flush=True)
 
 

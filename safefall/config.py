@@ -26,6 +26,7 @@ from safefall.reporting.rubric import RubricConfig
 CONTROLLERS = ("locked", "freed", "policy")
 TASKS = ("train", "evaluate", "generalise", "noise", "summarise", "render")
 WANDB_MODES = ("offline", "online", "disabled")
+SAC_LOSSES = ("torchrl", "fused", "manual", "crossq")  # agent.loss
 
 
 class ConfigError(ValueError):
@@ -108,7 +109,9 @@ class AgentConfig:
     n_step: int = 1  # not in the thesis: n-step TD targets, sum_{k<n} gamma^k r_{t+k} + gamma^n bootstrap, built per finished episode after Eq. 4.1 (1 = the thesis's one-step targets)
     input_scaled_init: bool = True  # Eq. 4.2 first-layer initialisation
     normalise_inputs: bool = False  # not in the thesis: every network divides its inputs by their max |value| (the probe's), so Adam steps all first-layer weights alike
-    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster) | manual (safefall/learning/manual_sac.py: the fused loss's gradients written by hand, no autograd)
+    loss: str = "torchrl"  # torchrl (TorchRL's SACLoss v1) | fused (safefall/learning/fused_sac.py: same SAC v1, ~1.5x faster) | manual (safefall/learning/manual_sac.py: the fused loss's gradients written by hand, no autograd) | crossq (not in the thesis: CrossQ, Bhatt et al. 2024, on the fused loss: batch-renormalised critics that see (s, a) and (s', a') in one batch, no target networks; needs agent.version=v2)
+    crossq_renorm_warmup: int = 100000  # agent.loss=crossq: critic updates over which BatchRenorm moves from batch statistics to its running ones (Bhatt et al.'s 100,000)
+    adam_beta1: float = 0.9  # Adam's first-moment decay for every network (Kingma and Ba's 0.9; CrossQ uses 0.5)
     update_order: str = "joint"  # joint: every loss on the networks before the step, one Adam step (as TorchRL's sota SAC steps); sequential: the critics step first and the actor's loss reads them stepped (Haarnoja et al. 2018b, CleanRL)
     compile: bool = False  # torch.compile the loss and its backward (~1 min to compile; measured 1.06x on CPU)
     policy_average_tau: float = 0.0  # not in the thesis: validate and ship a Polyak average of the actor, this rate per update (0 = the actor itself)
@@ -273,7 +276,7 @@ def validate(cfg: Any) -> None:
     choice("controller.name", cfg.controller.name, CONTROLLERS)
     choice("task.name", cfg.task.name, TASKS)
     choice("wandb.mode", cfg.wandb.mode, WANDB_MODES)
-    choice("agent.loss", cfg.agent.loss, ("torchrl", "fused", "manual"))
+    choice("agent.loss", cfg.agent.loss, SAC_LOSSES)
     choice("agent.version", cfg.agent.version, SAC_VERSIONS)
     choice("agent.alpha_scale", cfg.agent.alpha_scale, ALPHA_SCALES)
     choice("agent.update_order", cfg.agent.update_order, UPDATE_ORDERS)
@@ -303,6 +306,16 @@ def validate(cfg: Any) -> None:
         if named:
             raise ConfigError(f"agent.loss=manual writes the joint update of plain ReLU MLPs by hand and does not take "
                               f"{', '.join(named)}; use agent.loss=fused for it")
+    if a.loss == "crossq":
+        conflicts = {"agent.version=v1": a.version == "v1", "agent.critic_layer_norm=true": a.critic_layer_norm,
+                     "agent.compile=true": a.compile, "agent.update_order=sequential": a.update_order == "sequential"}
+        named = [k for k, on in conflicts.items() if on]
+        if named:
+            raise ConfigError(f"agent.loss=crossq (batch-renormalised critics, no target networks) does not take "
+                              f"{', '.join(named)}; it needs agent.version=v2, the joint update and no LayerNorm")
+        positive("agent.crossq_renorm_warmup", a.crossq_renorm_warmup, strict=False)
+    if not 0 <= a.adam_beta1 < 1:
+        raise ConfigError(f"agent.adam_beta1={a.adam_beta1!r} must be in [0, 1)")
     if a.caps_temporal > 0 and a.n_step > 1:
         raise ConfigError(f"agent.caps_temporal needs agent.n_step=1 (got agent.n_step={a.n_step}): with n-step "
                           "transitions the stored next state lies n control steps on, not one")

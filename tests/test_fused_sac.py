@@ -1,4 +1,4 @@
-"""The fused SAC v1 loss (agent.loss=fused): the same objectives as Eq. 3.2-3.9 on the same networks."""
+"""The fused SAC loss (agent.loss=fused, and CrossQ on it, agent.loss=crossq): the same objectives as Eq. 3.2-3.9 on the same networks."""
 
 import pytest
 import torch
@@ -14,7 +14,7 @@ OBS, ACT = 97, 8
 
 
 def _fused(**kw):
-    cfg = OmegaConf.structured(AgentConfig(hidden_units=32, batch_size=16, loss="fused", **kw))
+    cfg = OmegaConf.structured(AgentConfig(**{"hidden_units": 32, "batch_size": 16, "loss": "fused", **kw}))
     actor, q, v = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.rand(OBS) + 0.5, cfg)
     loss, target = make_loss_module(actor, q, v, cfg, ACT, 0.0)
     return actor, loss, target, cfg
@@ -223,3 +223,62 @@ def test_an_n_step_transition_discounts_its_bootstrap_by_gamma_to_the_n(kind, ve
     three_steps = q_loss(batch.clone().set("steps_to_next_obs", torch.full((n, 1), 3.0)), 0.9)
     assert three_steps == pytest.approx(q_loss(batch.clone(), 0.9 ** 3), rel=1e-5)
     assert three_steps != pytest.approx(q_loss(batch.clone(), 0.9), rel=1e-3)  # the key changed the target
+
+
+def _crossq(**kw):
+    return _fused(loss="crossq", version="v2", **kw)
+
+
+def test_crossq_has_no_target_networks():
+    """CrossQ (agent.loss=crossq) bootstraps on the critics themselves: nothing to Polyak-average."""
+    _, loss, target, _ = _crossq()
+    assert {name for name, _ in loss.named_children()} == {"actor_net", "q1", "q2"} and target.pairs == []
+
+
+def test_crossq_critics_see_both_halves_in_one_training_pass_and_the_actor_reads_running_statistics():
+    """Bhatt et al.: (s, a) and (s', a') go through each critic together, in training mode, so the
+    normalisation statistics cover both; the actor's loss reads the critics in eval mode."""
+    _, loss, _, _ = _crossq()
+    calls = []
+    loss.q1.register_forward_hook(lambda module, args, out: calls.append((args[0].shape[0], module.training)))
+    loss(_batch(16))
+    assert calls == [(32, True), (16, False)]
+    assert loss.q1.training
+
+
+def test_crossq_regresses_the_batch_half_of_the_joint_pass_on_the_target():
+    """Each critic's Q(s, a) is read from the joint pass over (s, a) and (s', a'), normalised by
+    the statistics of both; at a terminated transition the target is the reward alone."""
+    _, loss, _, _ = _crossq()
+    batch = _batch(16, terminated=True)  # no bootstrap: the target is the reward alone
+    torch.manual_seed(0)
+    q = loss(batch)["loss_qvalue"]
+    both = torch.cat([batch["observation"], batch["next", "observation"]])
+    torch.manual_seed(0)
+    next_action, _, _ = loss.sample(batch["next", "observation"])
+    both_action = torch.cat([batch["action"], next_action])
+    reward = batch["next", "reward"].squeeze(-1)
+    expected = sum(((net(both, both_action).squeeze(-1)[:16] - reward) ** 2).mean() for net in (loss.q1, loss.q2))
+    assert torch.allclose(q, expected, rtol=1e-4)
+
+
+def test_batch_renorm_uses_batch_statistics_until_warmup_then_corrects_toward_running_ones():
+    from safefall.learning.agent import BatchRenorm
+    norm = BatchRenorm(3, warmup_steps=2, momentum=0.5)
+    x = torch.randn(64, 3) * 4 + 2
+    batch_normed = (x - x.mean(0)) / (x.var(0, unbiased=False) + norm.eps).sqrt()
+    for _ in range(2):  # warm-up: plain batch normalisation
+        assert torch.allclose(norm(x), batch_normed, atol=1e-5)
+    assert torch.allclose(norm.running_mean, 0.75 * x.mean(0), atol=1e-5)  # two steps halfway to the batch mean
+    assert not torch.allclose(norm(x), batch_normed, atol=1e-3)  # after warm-up: r and d toward the running stats
+    norm.eval()
+    expected = (x - norm.running_mean) / (norm.running_var + norm.eps).sqrt()
+    assert torch.allclose(norm(x), expected, atol=1e-5)
+    assert int(norm.num_batches_tracked) == 3
+
+
+def test_crossq_needs_sac_v2(make_cfg):
+    from safefall.config import ConfigError, validate
+    with pytest.raises(ConfigError, match=r"agent\.loss=crossq.*agent\.version=v1"):
+        validate(make_cfg("agent.loss=crossq", "agent.version=v1"))
+    validate(make_cfg("agent.loss=crossq", "agent.version=v2"))

@@ -185,14 +185,18 @@ def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_p
     assert again["cases"] == first["cases"]
 
 
-@pytest.mark.parametrize("loss", ["fused", "manual"])
-def test_the_fused_and_manual_losses_train_checkpoint_and_resume(make_cfg, tmp_path, loss):
+@pytest.mark.parametrize("loss", ["fused", "manual", "crossq"])
+def test_the_fused_manual_and_crossq_losses_train_checkpoint_and_resume(make_cfg, tmp_path, loss):
     run = tmp_path / "run"
     run.mkdir()
-    train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=150")), run)
-    results = train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=300", "resume=true")), run)
+    version = ["agent.version=v2"] if loss == "crossq" else []
+    train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=150", *version)), run)
+    results = train(make_cfg(*small(tmp_path, f"agent.loss={loss}", "train.steps=300", "resume=true", *version)), run)
     assert results["train"]["steps"] == 300 and len(results["cases"]) == 9
-    assert "q2.mlp.0.weight" in load(run / "checkpoints" / "last.pt")["loss"]
+    saved = load(run / "checkpoints" / "last.pt")["loss"]
+    assert "q2.mlp.0.weight" in saved
+    if loss == "crossq":  # the critics' normalisation statistics travel with the checkpoint
+        assert int(saved["q2.mlp.1.num_batches_tracked"]) == results["train"]["updates"]
 
 
 @pytest.mark.parametrize("loss", ["fused", "torchrl"])

@@ -91,13 +91,60 @@ class InputScale(nn.Module):
         return x * self.inv_scale
 
 
+class BatchRenorm(nn.Module):
+    """Batch renormalisation (Ioffe 2017) as CrossQ's critics use it (Bhatt et al. 2024).
+
+    In training mode it normalises by the batch's statistics, and after ``warmup_steps`` batches
+    corrects them toward its running ones (r, d clipped to ``max_r``, ``max_d``), so the critic
+    trained on batches and the critic read in eval mode (running statistics) agree. Written here
+    because TorchRL's ``BatchRenorm1d`` (0.14.1) never stops its step counter (its ``clamp_max``
+    is not in place): its warm-up factor passes 1 and doubles r and d after twice the warm-up."""
+
+    def __init__(self, num_features: int, warmup_steps: int = 100000, momentum: float = 0.01, eps: float = 1e-3,
+                 max_r: float = 3.0, max_d: float = 5.0):
+        super().__init__()
+        self.warmup_steps, self.momentum, self.eps, self.max_r, self.max_d = (int(warmup_steps), float(momentum),
+                                                                              float(eps), float(max_r), float(max_d))
+        self.register_buffer("running_mean", torch.zeros(num_features))
+        self.register_buffer("running_var", torch.ones(num_features))
+        self.register_buffer("num_batches_tracked", torch.tensor(0, dtype=torch.int64))
+        self.weight = nn.Parameter(torch.ones(num_features))
+        self.bias = nn.Parameter(torch.zeros(num_features))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training:
+            return (x - self.running_mean) / (self.running_var + self.eps).sqrt() * self.weight + self.bias
+        mean, var = x.mean(0), x.var(0, unbiased=False)
+        std = (var + self.eps).sqrt()
+        x_hat = (x - mean) / std
+        with torch.no_grad():
+            if int(self.num_batches_tracked) >= self.warmup_steps:
+                running_std = (self.running_var + self.eps).sqrt()
+                r = (std / running_std).clamp(1 / self.max_r, self.max_r)
+                d = ((mean - self.running_mean) / running_std).clamp(-self.max_d, self.max_d)
+            else:
+                r = d = None
+            self.running_mean.lerp_(mean, self.momentum)
+            self.running_var.lerp_(var * (x.shape[0] / max(x.shape[0] - 1, 1)), self.momentum)
+            self.num_batches_tracked += 1
+        if r is not None:
+            x_hat = x_hat * r + d
+        return x_hat * self.weight + self.bias
+
+
 def _mlp(in_features: int, out_features: int, cfg: Any, scale: torch.Tensor | None, device,
-         layer_norm: bool = False) -> nn.Module:
-    """2 x 512 ReLU by default (Table 1); ``layer_norm`` puts a LayerNorm before every ReLU.
+         layer_norm: bool | str = False) -> nn.Module:
+    """2 x 512 ReLU by default (Table 1); ``layer_norm`` puts a LayerNorm before every ReLU, or with
+    ``"renorm"`` a BatchRenorm (CrossQ's critics, ``agent.crossq_renorm_warmup``).
     With ``agent.normalise_inputs`` an :class:`InputScale` by ``scale`` comes first, and Eq. 4.2
     sees inputs of scale 1."""
     units = int(cfg.hidden_units)
-    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": units}} if layer_norm else {}
+    norm = {}
+    if layer_norm == "renorm":
+        norm = {"norm_class": BatchRenorm,
+                "norm_kwargs": {"num_features": units, "warmup_steps": int(cfg.get("crossq_renorm_warmup", 100000))}}
+    elif layer_norm:
+        norm = {"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": units}}
     net = MLP(in_features=in_features, out_features=out_features, num_cells=[units] * int(cfg.hidden_layers),
               activation_class=nn.ReLU, device=device, **norm)
     normalise = scale is not None and bool(cfg.get("normalise_inputs", False))
@@ -113,7 +160,7 @@ def make_sac_agent(action_spec: TensorSpec, input_scale: torch.Tensor, cfg: Any,
     obs_dim = int(input_scale.numel())
     act_dim = int(action_spec.shape[-1])
     q_scale = torch.cat([input_scale, action_spec.space.high.abs().reshape(-1).to(input_scale)])
-    critic_norm = bool(cfg.get("critic_layer_norm", False))
+    critic_norm = "renorm" if cfg.get("loss") == "crossq" else bool(cfg.get("critic_layer_norm", False))
     actor_net = nn.Sequential(_mlp(obs_dim, 2 * act_dim, cfg, input_scale, device),
                               NormalParamExtractor(scale_mapping="clamped_exp"))
     actor = ProbabilisticActor(
@@ -156,12 +203,13 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
     targets (tau, Table 1): TorchRL's ``SACLoss`` (``agent.loss=torchrl``) or the fused one
     (``agent.loss=fused``, :mod:`safefall.learning.fused_sac`; ``agent.loss=manual``,
     :mod:`safefall.learning.manual_sac`, the fused loss with hand-written gradients) on the same
-    networks. The fused loss also takes CAPS smoothness terms (``agent.caps_*``), whose spatial noise is scaled by
+    networks; ``agent.loss=crossq`` is the fused v2 loss without target networks, on
+    batch-renormalised critics (CrossQ, Bhatt et al. 2024). The fused loss also takes CAPS smoothness terms (``agent.caps_*``), whose spatial noise is scaled by
     ``input_scale`` (each input's max |value|; ones if not given)."""
     v2 = cfg.get("version", "v1") == "v2"
     if v2 != (value is None):
         raise ValueError("SAC v1 needs the state-value network and v2 none: build both with the same agent.version")
-    if cfg.get("loss", "torchrl") in ("fused", "manual"):
+    if cfg.get("loss", "torchrl") in ("fused", "manual", "crossq"):
         from safefall.learning.fused_sac import FusedSACLoss, FusedSoftUpdate
         from safefall.learning.manual_sac import ManualSACLoss
 
@@ -174,7 +222,8 @@ def make_loss_module(actor, qvalue, value, cfg: Any, n_actuators: int, min_entro
                     gamma=float(cfg.gamma), action_low=spec.space.low, action_high=spec.space.high,
                     caps_temporal=float(cfg.get("caps_temporal", 0.0)),
                     caps_spatial=float(cfg.get("caps_spatial", 0.0)),
-                    caps_sigma=float(cfg.get("caps_sigma", 0.02)), input_scale=input_scale)
+                    caps_sigma=float(cfg.get("caps_sigma", 0.02)), input_scale=input_scale,
+                    target_networks=cfg.get("loss") != "crossq")
         return loss, FusedSoftUpdate(loss, tau=float(cfg.tau))
     loss = SACLoss(
         actor, qvalue, value, num_qvalue_nets=2, loss_function="l2",
@@ -223,7 +272,8 @@ def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:
     critics = [p for n, p in loss.named_parameters() if n != "log_alpha" and id(p) not in actor_ids]
     critic_lr = cfg.get("critic_lr") or cfg.lr
     return torch.optim.Adam([{"params": actor, "lr": float(cfg.lr)}, {"params": critics, "lr": float(critic_lr)},
-                             {"params": [loss.log_alpha], "lr": float(cfg.alpha_lr)}], fused=True)
+                             {"params": [loss.log_alpha], "lr": float(cfg.alpha_lr)}],
+                            betas=(float(cfg.get("adam_beta1", 0.9)), 0.999), fused=True)
 
 
 def _actor_parameters(loss) -> list[torch.nn.Parameter]:

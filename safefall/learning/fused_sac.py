@@ -17,6 +17,12 @@ Where it differs from TorchRL's v1 loss (both are readings of the thesis):
 * the actor loss reads the Q-nets through detached parameters (``torch.func.functional_call``),
   so its gradient reaches only the actor, as TorchRL's does.
 
+Not in the thesis, ``agent.loss=crossq``: CrossQ (Bhatt et al. 2024), v2 without target
+networks (``target_networks=False``). The critics carry BatchRenorm layers (``make_sac_agent``)
+and see the batch's (s, a) and (s', a') in one forward pass, so their normalisation statistics
+cover both and the bootstrap is their own output, detached; the actor's loss reads them in eval
+mode (running statistics), as Bhatt et al.'s does.
+
 Not in the thesis, off by default: CAPS (Mysore et al. 2021, ``agent.caps_temporal`` /
 ``agent.caps_spatial``) adds the mean action's change from s to s' and to a perturbed s to the
 actor loss (``loss_actor`` includes it; ``loss_smoothness`` logs it alone), a lever against the
@@ -48,15 +54,18 @@ class FusedSACLoss(LossModule):
     def __init__(self, actor_net: nn.Module, q1: nn.Module, q2: nn.Module, value_net: nn.Module | None, *,
                  alpha_init: float, target_entropy: float, gamma: float, action_low: torch.Tensor,
                  action_high: torch.Tensor, caps_temporal: float = 0.0, caps_spatial: float = 0.0,
-                 caps_sigma: float = 0.02, input_scale: torch.Tensor | None = None):
+                 caps_sigma: float = 0.02, input_scale: torch.Tensor | None = None, target_networks: bool = True):
         super().__init__()
+        if not target_networks and value_net is not None:
+            raise ValueError("a loss without target networks (CrossQ) is SAC v2: give no state-value network")
+        self.target_networks = bool(target_networks)
         self.actor_net = actor_net  # obs -> (loc, scale), shared with the policy module
         self.q1, self.q2 = q1, q2  # twin critics (obs, action) -> Q, independently initialised
         self.value = value_net
-        if value_net is None:  # v2: the critics bootstrap on their own Polyak targets
+        if value_net is None and target_networks:  # v2: the critics bootstrap on their own Polyak targets
             self.q1_target = copy.deepcopy(q1).requires_grad_(False)
             self.q2_target = copy.deepcopy(q2).requires_grad_(False)
-        else:
+        elif value_net is not None:
             self.value_target = copy.deepcopy(value_net).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(alpha_init)))
         self.target_entropy = float(target_entropy)
@@ -96,8 +105,14 @@ class FusedSACLoss(LossModule):
 
     def _min_q_frozen(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """min(Q1, Q2) differentiable in the action only."""
-        q = [functional_call(net, {k: p.detach() for k, p in net.named_parameters()}, (obs, action))
-             for net in (self.q1, self.q2)]
+        nets = (self.q1, self.q2)
+        if not self.target_networks:  # CrossQ: the critics' running statistics, not this batch's
+            for net in nets:
+                net.eval()
+        q = [functional_call(net, {k: p.detach() for k, p in net.named_parameters()}, (obs, action)) for net in nets]
+        if not self.target_networks:
+            for net in nets:
+                net.train()
         return torch.min(q[0], q[1]).squeeze(-1)
 
     def _q_loss(self, batch: TensorDictBase, alpha: torch.Tensor) -> torch.Tensor:
@@ -107,6 +122,17 @@ class FusedSACLoss(LossModule):
         reward = batch["next", "reward"].squeeze(-1)
         not_terminated = (~batch["next", "terminated"]).squeeze(-1).to(obs.dtype)
         next_obs = batch["next", "observation"]
+        steps = batch.get(STEPS_KEY, None)  # n-step transitions (agent.n_step): gamma ** n
+        gamma = self.gamma if steps is None else self.gamma ** steps.squeeze(-1)
+        if not self.target_networks:  # CrossQ: one pass over (s, a) and (s', a'), no targets
+            with torch.no_grad():
+                next_action, next_log_prob, _ = self.sample(next_obs)
+            both_obs, both_action = torch.cat([obs, next_obs]), torch.cat([action, next_action])
+            q1, q1_next = self.q1(both_obs, both_action).squeeze(-1).chunk(2)
+            q2, q2_next = self.q2(both_obs, both_action).squeeze(-1).chunk(2)
+            bootstrap = (torch.min(q1_next, q2_next) - alpha * next_log_prob).detach()
+            q_target = reward + gamma * not_terminated * bootstrap
+            return ((q1 - q_target) ** 2).mean() + ((q2 - q_target) ** 2).mean()
         with torch.no_grad():
             if self.value is None:  # v2: y = r + gamma (min Q_tar(s', a') - alpha log pi(a'|s'))
                 next_action, next_log_prob, _ = self.sample(next_obs)
@@ -114,8 +140,6 @@ class FusedSACLoss(LossModule):
                 bootstrap = next_q.squeeze(-1) - alpha * next_log_prob
             else:  # Eq. 3.4: bootstrap on the Polyak-averaged state value
                 bootstrap = self.value_target(next_obs).squeeze(-1)
-            steps = batch.get(STEPS_KEY, None)  # n-step transitions (agent.n_step): gamma ** n
-            gamma = self.gamma if steps is None else self.gamma ** steps.squeeze(-1)
             q_target = reward + gamma * not_terminated * bootstrap
         # mean squared errors on TorchRL's scale (v1 halves their sum, v2 sums them; Adam makes the
         # constant factor irrelevant)
@@ -178,14 +202,15 @@ class FusedSACLoss(LossModule):
 
 class FusedSoftUpdate:
     """Polyak update of the targets, target <- (1 - tau) target + tau net (Table 1's tau): the state
-    value's in v1, the two Q-nets' in v2."""
+    value's in v1, the two Q-nets' in v2, nothing without target networks (CrossQ)."""
 
     def __init__(self, loss: FusedSACLoss, tau: float):
-        nets = ([(loss.q1, loss.q1_target), (loss.q2, loss.q2_target)] if loss.value is None
-                else [(loss.value, loss.value_target)])
+        nets = ([] if not loss.target_networks else [(loss.q1, loss.q1_target), (loss.q2, loss.q2_target)]
+                if loss.value is None else [(loss.value, loss.value_target)])
         self.pairs = [pair for net, target in nets for pair in zip(net.parameters(), target.parameters())]
         self.tau = float(tau)
 
     @torch.no_grad()
     def step(self) -> None:
-        torch._foreach_lerp_([t for _, t in self.pairs], [p for p, _ in self.pairs], self.tau)
+        if self.pairs:
+            torch._foreach_lerp_([t for _, t in self.pairs], [p for p, _ in self.pairs], self.tau)
