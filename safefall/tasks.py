@@ -134,7 +134,38 @@ def task_render(cfg: DictConfig, out: Path) -> None:
     print("written: " + ", ".join(str(p) for p in paths))
 
 
+def command_line() -> list[str]:
+    """This job's command-line overrides (none outside Hydra)."""
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:
+        return []
+
+
+def follow_policy_direction(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+    """A trained policy is evaluated, swept, noise-tested and rendered on the direction it was
+    trained on (its folder's config.yaml), unless ``overrides`` name one: so
+    ``task=evaluate controller=policy checkpoint=controllers/backward`` runs the backward cases, and
+    ``direction=forward`` beside it tests the backward policy on forward falls."""
+    if cfg.task.name == "train" or cfg.controller.name != "policy" or not cfg.get("checkpoint"):
+        return cfg
+    if any(o.split("=", 1)[0].lstrip("+~") == "direction" for o in overrides):
+        return cfg
+    from safefall.config import load_run_config
+
+    path = Path(cfg.checkpoint)
+    config = (path if path.is_dir() else path.parent) / "config.yaml"
+    if not config.is_file():
+        return cfg
+    trained = load_run_config(config).direction
+    if trained.name == cfg.direction.name:
+        return cfg
+    print(f"direction={trained.name}: the falls {cfg.checkpoint} was trained on (name direction=... to test it on others)")
+    return OmegaConf.merge(cfg, {"direction": trained})
+
+
 def run_task(cfg: DictConfig) -> None:
+    cfg = follow_policy_direction(cfg, command_line())
     try:
         validate(cfg)
     except ConfigError as err:

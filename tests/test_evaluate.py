@@ -85,6 +85,23 @@ def test_cli_rejects_a_bad_fall_file_naming_entry_and_key(tmp_path):
     assert "entry 0 ('x'): missing key 'angular_velocity_radps'" in proc.stderr
 
 
+def test_a_policy_is_evaluated_on_the_direction_it_was_trained_on_unless_one_is_named(tmp_path):
+    out = tmp_path / "run"
+    proc = _run("task=evaluate", "controller=policy", f"checkpoint={ROOT / 'controllers' / 'backward'}",
+                "env.episode_s=0.02", "baseline=null", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "results.json").read_text())["direction"] == "backward"
+    assert "direction=backward: the falls" in proc.stdout
+
+
+def test_a_named_direction_tests_a_policy_off_the_falls_it_was_trained_on(make_cfg):
+    from safefall.tasks import follow_policy_direction
+    cfg = make_cfg("task=evaluate", "controller=policy", f"checkpoint={ROOT / 'controllers' / 'backward'}",
+                   "direction=forward")
+    assert follow_policy_direction(cfg, ["direction=forward"]).direction.name == "forward"
+    assert follow_policy_direction(cfg, []).direction.name == "backward"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("direction", ["forward", "backward"])
 def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
