@@ -113,6 +113,26 @@ def test_a_joint_that_starts_at_its_range_end_and_stays_there_is_not_forcing():
     assert m["E5"] == 3 and m["metrics"]["e5_near_limit_share"] == 0.0
 
 
+HIP_X = 0
+
+
+def test_standing_hip_adduction_five_degrees_from_its_end_is_not_the_maximum_range():
+    """The standing pose holds the hip's adduction at 0 deg, 5 deg from its end (range -25..5):
+    a pilot swaying a degree about it is not at the maximum range."""
+    s = gradual_fall()
+    for side in (0, 4):
+        s["actuator_pos"][:, side + HIP_X] = np.radians(1.0) * np.sin(2 * np.pi * 0.5 * T)
+    m = score(s)
+    assert m["metrics"]["e5_near_limit_share"] == 0.0 and m["E5"] == 3
+
+
+def test_hip_adduction_carried_most_of_the_way_to_its_end_is_near_it():
+    s = gradual_fall()
+    s["actuator_pos"][:, HIP_X] = _ramp(0.0, 4.5, 0.0, 0.5)  # 4.5 of the 5 deg to the end, held from 0.5 s
+    m = score(s)
+    assert m["metrics"]["e5_near_limit_share"] > 0.7 and m["E5"] == 2
+
+
 def test_a_joint_that_moves_to_its_range_end_scores_e5_two():
     s = gradual_fall()
     s["actuator_pos"][:, KNEE] = _ramp(-20.0, np.degrees(RANGES[KNEE, 1]), 0.0, 0.5)  # straightens fully

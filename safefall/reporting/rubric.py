@@ -32,8 +32,10 @@ reader can see, and change, what "close to the ground" or "jitter" means.
     ``e5_beyond_deg`` (2 deg) forces a joint into hyperextension or -flexion (with the model's
     stiff range ends a full-torque motor holds a joint within 1 deg of its end);
   - *near the maximum range*: the share of time any joint is within ``e5_near_limit_deg`` of a
-    range end it moved into. A joint that starts at a range end (the knee, at its -2 deg
-    extension end, in every standing start) is not counted until it first leaves that end;
+    range end it moved into, or within half its starting distance from that end where that is
+    less (standing puts the hip's adduction 5 deg from its end). A joint that starts at a range
+    end (the knee, at its -2 deg extension end, in every standing start) is not counted until it
+    first leaves that end;
   - *speed*: the peak joint speed. Gradual is below ``e5_gradual_radps`` (7 rad/s, about the
     knee's peak flexion speed in walking: 350-450 deg/s at 1-1.6 m/s, Mentiplay et al. 2018,
     Gait & Posture 65:190-196); very fast is above ``e5_fast_radps`` (17.5 rad/s, 1,000 deg/s,
@@ -162,14 +164,25 @@ def jitter_share(shake: np.ndarray, judged: np.ndarray, min_samples: int) -> flo
 
 
 def near_limit_share(q: np.ndarray, ranges: np.ndarray, margin_rad: float) -> float:
-    """Share of time any joint is within ``margin_rad`` of a range end it moved into (E5): a joint
-    that starts near an end is not counted there until it first leaves it."""
+    """Share of time any joint is near a range end it moved toward (E5).
+
+    Near is within ``margin_rad`` of the end, or within half the joint's distance from that end at
+    the start where that is less: a joint that starts close to an end is near it only once it has
+    covered half the way there. The standing pose puts the hip's adduction 5 deg from its end
+    (range -25..5 deg), so with the plain 5 deg margin a pilot standing still, or held by the
+    locked joints, read "at the maximum range" for most of every fall. A joint that starts at or
+    past an end (the knee at its -2 deg extension end) is not counted there until it first leaves it."""
+    if not len(q):
+        return 0.0
     lo, hi = ranges[:, 0], ranges[:, 1]
-    near_lo, near_hi = q < lo + margin_rad, q > hi - margin_rad
+    start = q[0]
+    margin_lo = np.minimum(margin_rad, np.maximum(start - lo, 0.0) / 2)
+    margin_hi = np.minimum(margin_rad, np.maximum(hi - start, 0.0) / 2)
+    near_lo, near_hi = q <= lo + margin_lo, q >= hi - margin_hi
     stays_lo = np.logical_and.accumulate(near_lo, axis=0)  # still at the end it started at
     stays_hi = np.logical_and.accumulate(near_hi, axis=0)
     near = (near_lo & ~stays_lo) | (near_hi & ~stays_hi)
-    return float(near.any(axis=1).mean()) if len(q) else 0.0
+    return float(near.any(axis=1).mean())
 
 
 def max_overshoot_deg(q: np.ndarray, ranges: np.ndarray) -> float:
