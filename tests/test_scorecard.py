@@ -112,3 +112,14 @@ def test_a_mirror_averaged_controller_is_marked_so(tmp_path):
     del results["mirror_average"]
     (run / "results.json").write_text(json.dumps(results))
     assert "(mirror avg)" not in format_scorecards([scorecard(run)])
+
+
+def test_a_run_that_selected_its_checkpoint_mirror_averaged_says_so(tmp_path):
+    """train.mirror_average: the validation rates of curve.json are the average's too."""
+    from omegaconf import OmegaConf
+    run = _backward_copy(tmp_path)
+    config = OmegaConf.load(run / "config.yaml")
+    OmegaConf.update(config, "train.mirror_average", True, force_add=True)
+    OmegaConf.save(config, run / "config.yaml")
+    text = format_scorecards([scorecard(run)])
+    assert "(mirror avg throughout)" in text and "the validation rates by the policy alone" not in text

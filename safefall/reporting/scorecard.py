@@ -102,7 +102,9 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
     r = json.loads(results_path.read_text())
     cases, base = r["cases"], (r.get("baseline") or {}).get("cases", {})
     card = _card(str(folder), r["direction"], r["controller"], cases, base, _no_load_speed(folder))
-    card["mirror_average"] = bool(r.get("mirror_average", False))  # the cases' commands; curve.json's are the policy's alone
+    card["mirror_average"] = bool(r.get("mirror_average", False))  # the cases' commands
+    config = folder / "config.yaml"  # train.mirror_average: curve.json's validations were mirror-averaged too
+    card["selected_mirror_average"] = bool(config.is_file() and load_run_config(config).train.get("mirror_average"))
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -168,7 +170,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + (" (mirror avg)" if c.get("mirror_average") else ""),
+            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + _mirror_label(c),
             c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
@@ -182,10 +184,19 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
             "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
-    if any(c.get("mirror_average") for c in cards):
+    if any(c.get("mirror_average") and not c.get("selected_mirror_average") for c in cards):
         foot += ("; (mirror avg): the cases were run mirror-averaged (controller.mirror_average), the validation "
                  "rates by the policy alone, as training selected it")
+    if any(c.get("selected_mirror_average") for c in cards):
+        foot += ("; (mirror avg throughout): the validation falls that selected the checkpoint were run "
+                 "mirror-averaged too (train.mirror_average), and so were the cases")
     return format_rows(header, rows, foot, markdown)
+
+
+def _mirror_label(card: dict[str, Any]) -> str:
+    if card.get("selected_mirror_average"):
+        return " (mirror avg throughout)"
+    return " (mirror avg)" if card.get("mirror_average") else ""
 
 
 def main(argv: Sequence[str] | None = None) -> None:
