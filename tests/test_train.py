@@ -264,6 +264,20 @@ def test_mirror_averaged_selection_validates_and_ships_the_averaged_policy(make_
     assert load_policy(run).mirror_average and not load_policy(run, mirror_average=False).mirror_average
 
 
+def test_validating_the_mirror_averaged_policy_leaves_training_unchanged(make_cfg, tmp_path):
+    """train.mirror_average changes what is measured, not what is learned: the same command with and
+    without it ends with the same weights to the bit, so their curves compare one set of policies."""
+    weights = []
+    for average in ("false", "true"):
+        run = tmp_path / f"average-{average}"
+        run.mkdir()
+        train(make_cfg(*small(tmp_path, "seed=3", "agent.loss=manual", "train.steps=300", "direction=any",
+                              "train.mirror_fraction=0.5", f"train.mirror_average={average}",
+                              "train.validate_every_steps=150", "train.evaluate_at_end=false")), run)
+        weights.append(load(run / "checkpoints" / "last.pt")["loss"])
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
 def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_path):
     run = tmp_path / "run"
     run.mkdir()
