@@ -128,15 +128,18 @@ def test_resuming_with_another_learner_setting_is_a_clear_error_naming_it(make_c
     assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == 150  # nothing computed was lost
 
 
+def _last_weights(make_cfg, tmp_path, name: str, *extra: str) -> dict:
+    """The learner's weights after 300 seeded steps with two validations (plus ``extra`` overrides)."""
+    run = tmp_path / name
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "seed=3", "agent.loss=manual", "train.steps=300",
+                          "train.validate_every_steps=150", "train.evaluate_at_end=false", *extra)), run)
+    return load(run / "checkpoints" / "last.pt")["loss"]
+
+
 def test_a_seed_reproduces_a_training_run(make_cfg, tmp_path):
     """Two runs of one command, validation included, end with the same weights to the bit."""
-    weights = []
-    for name in ("first", "second"):
-        run = tmp_path / name
-        run.mkdir()
-        train(make_cfg(*small(tmp_path, "seed=3", "agent.loss=manual", "train.steps=300",
-                              "train.validate_every_steps=150", "train.evaluate_at_end=false")), run)
-        weights.append(load(run / "checkpoints" / "last.pt")["loss"])
+    weights = [_last_weights(make_cfg, tmp_path, name) for name in ("first", "second")]
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
 
@@ -267,14 +270,8 @@ def test_mirror_averaged_selection_validates_and_ships_the_averaged_policy(make_
 def test_validating_the_mirror_averaged_policy_leaves_training_unchanged(make_cfg, tmp_path):
     """train.mirror_average changes what is measured, not what is learned: the same command with and
     without it ends with the same weights to the bit, so their curves compare one set of policies."""
-    weights = []
-    for average in ("false", "true"):
-        run = tmp_path / f"average-{average}"
-        run.mkdir()
-        train(make_cfg(*small(tmp_path, "seed=3", "agent.loss=manual", "train.steps=300", "direction=any",
-                              "train.mirror_fraction=0.5", f"train.mirror_average={average}",
-                              "train.validate_every_steps=150", "train.evaluate_at_end=false")), run)
-        weights.append(load(run / "checkpoints" / "last.pt")["loss"])
+    weights = [_last_weights(make_cfg, tmp_path, f"average-{average}", "direction=any", "train.mirror_fraction=0.5",
+                             f"train.mirror_average={average}") for average in ("false", "true")]
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
 
 
