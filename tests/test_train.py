@@ -61,6 +61,13 @@ def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
     assert saved["state"]["frames"] == 300
 
 
+def test_an_unreadable_provenance_file_is_kept_aside_not_lost(tmp_path):
+    from safefall import provenance
+    (tmp_path / "provenance.json").write_text("{not json")
+    records = provenance.record(tmp_path, "start")
+    assert len(records) == 1 and (tmp_path / "provenance.json.unreadable").read_text() == "{not json"
+
+
 def test_a_saved_policy_reproduces_its_results(make_cfg, tmp_path):
     from safefall.reporting.evaluate import evaluate
     run = tmp_path / "run"
@@ -538,6 +545,18 @@ def test_a_resumed_run_matches_an_uninterrupted_one(make_cfg, tmp_path):
     rows = [[{k: v for k, v in r.items() if k not in drop} for r in s["curve"]] for s in (a, b)]
     assert [r["env_steps"] for r in rows[0]] == [150, 300]
     assert rows[0] == rows[1]
+
+
+def test_a_run_records_the_machine_it_ran_on_once_per_start_and_resume(make_cfg, tmp_path):
+    """provenance.json: seeds reproduce per machine, so each start and resume says where it ran."""
+    args = ("train.validate_every_steps=0", "train.checkpoint_every_steps=30", "train.evaluate_at_end=false")
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, *args, "train.steps=150")), run)
+    train(make_cfg(*small(tmp_path, *args, "train.steps=200", "resume=true")), run)
+    records = json.loads((run / "provenance.json").read_text())
+    assert [r["event"] for r in records] == ["start", "resume"]
+    assert records[0]["torch"] == torch.__version__ and records[0]["cpu"] and records[0]["torch_cpu_capability"]
 
 
 def test_env_gym_defaults_to_the_textbook_sac(make_cfg):

@@ -26,7 +26,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 
-from safefall import checkpoint as ckpt
+from safefall import checkpoint as ckpt, provenance
 from safefall.checkpoint import write_json_atomic
 from safefall.learning.agent import (UPDATE_ORDERS, PolicyAverage, loss_phases, make_loss_module, make_optimizer,
                                     make_sac_agent)
@@ -121,6 +121,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         start_from(cfg.train.init_from, loss, optimizer, average)
         print(f"learner weights from {cfg.train.init_from}; replay buffer, step counts and validation start fresh")
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    provenance.record(run_dir, "resume" if cfg.resume else "start")  # seeds reproduce per machine
     logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
     state["wandb_id"] = logger.run_id
     window = {k: deque(v, maxlen=cfg.train.metrics_window) for k, v in state["window"].items()}
