@@ -82,7 +82,8 @@ def test_cases(direction: str = "forward", **overrides: Any) -> list[FallSpec]:
 test_cases.__test__ = False  # a library function, not a pytest test
 
 
-def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool | None = None) -> TensorDictModuleBase:
+def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool | None = None,
+                    rest_hold: bool | None = None) -> TensorDictModuleBase:
     """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
     policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
     (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
@@ -94,8 +95,12 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
     ``mirror_average=True`` wraps it as ``MirrorAveraged`` (not in the thesis): the mean of the
     policy and its mirror image, exactly mirror-symmetric; for policies trained forward, backward
     or any (refused for left and right). None (the default) takes the folder's own choice
-    (``controller.mirror_average`` in its config.yaml), False the policy alone."""
-    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_mirror_average
+    (``controller.mirror_average`` in its config.yaml), False the policy alone.
+
+    ``rest_hold`` (``controller.rest_hold``, not in the thesis): the motors hold still once the fall
+    is over; it rides along in ``.env_config`` (``env.rest_hold``), which ``evaluate`` runs in. None
+    takes the folder's choice."""
+    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_mirror_average, resolve_rest_hold
 
     actor, env_cfg = load_actor(path, device)
     for module in actor.modules():
@@ -103,13 +108,16 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
             module.default_interaction_type = InteractionType.DETERMINISTIC
     if resolve_mirror_average(path, mirror_average):
         actor = mirror_averaged_actor(actor, env_cfg)
+    hold = resolve_rest_hold(path, rest_hold)
+    if hold is not None:
+        env_cfg = env_config(env_cfg, rest_hold=hold)
     actor.env_config = env_cfg
     return actor.eval()
 
 
 def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[FallSpec] | str | Path | None = None, *,
              control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
-             mirror_average: bool | None = None, **overrides: Any) -> dict[str, Any]:
+             mirror_average: bool | None = None, rest_hold: bool | None = None, **overrides: Any) -> dict[str, Any]:
     """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
     ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
     task=evaluate`` does: impacts per Table 2 part, head HIC15, the computed rubric E1-E6.
@@ -118,7 +126,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
     locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
-    path (``load_controller``'s option; None: the folder's choice). ``overrides`` are ``env.*`` keys for a policy that brings no
+    path (``load_controller``'s option; None: the folder's choice), and so does ``rest_hold``. ``overrides`` are ``env.*`` keys for a policy that brings no
     env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
@@ -133,7 +141,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
         cfg.controller.name = str(policy)
         controller = ev.make_controller(cfg)
     elif isinstance(policy, (str, Path)):
-        controller = ev.load_policy(policy, device, mirror_average)
+        controller = ev.load_policy(policy, device, mirror_average, rest_hold)
     elif isinstance(policy, TensorDictModuleBase) or callable(policy):
         env_cfg = getattr(policy, "env_config", None)
         from safefall.simulation.symmetry import MirrorAveraged

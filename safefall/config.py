@@ -50,6 +50,9 @@ class EnvConfig:
     actuation_delay_ms: float = 0.0  # command-to-motor delay, a whole number of physics steps (chapter 7's future work); 0 = off
     output_noise: float = 0.0  # Gaussian motor torque noise, fraction of peak torque (chapter 7's future work); 0 = off
     hold_residual: float = 0.0  # not in the thesis: the motors add this fraction of the locked baseline's hold (controller.stiffness / damping about the initial pose) to the command, so the policy acts as a residual on locked and a zero action is locked within the motor envelope; 0 = off
+    rest_hold: bool = False  # not in the thesis: once the torso IMU's speed has passed rest_hold_fallen_mps and dropped below rest_hold_speed_mps, the motors hold that moment's joint angles (the locked spring-damper) and ignore the policy to the episode's end
+    rest_hold_speed_mps: float = 0.1  # rest_hold: torso speed below which the fall is over (the rubric's rest speed)
+    rest_hold_fallen_mps: float = 1.0  # rest_hold: torso speed that says the pilot is falling (rest is looked for only after it)
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
@@ -78,6 +81,7 @@ class ControllerConfig:
     stiffness: float = HOLD_STIFFNESS  # locked baseline: Nm/rad on the actuated joints (section 4.2)
     damping: float = HOLD_DAMPING  # locked baseline: Nms/rad
     mirror_average: Optional[bool] = None  # policy only, not in the thesis: act with the mean of the policy and its mirror image, (pi(o) + M_a pi(M_o o)) / 2, exactly mirror-symmetric (safefall/simulation/symmetry.py); for policies trained forward, backward or any; null = the checkpoint folder's own choice (its config.yaml), off if it names none
+    rest_hold: Optional[bool] = None  # policy only, not in the thesis: once the fall is over (env.rest_hold's torso-speed test), the motors hold that pose and the policy is ignored, as a fall state machine would hand over; a test-time layer on a trained policy, whatever its training env said; null = the checkpoint folder's own choice (its config.yaml's controller.rest_hold, else its env.rest_hold)
 
 
 @dataclass
@@ -422,6 +426,9 @@ def validate(cfg: Any) -> None:
                               f"physics steps ({step_ms:g} ms); choose a multiple of {step_ms:g} ms")
     positive("env.output_noise", e.output_noise, strict=False)
     positive("env.hold_residual", e.hold_residual, strict=False)
+    if not 0 < e.rest_hold_speed_mps < e.rest_hold_fallen_mps:
+        raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
+                          f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")
     positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
     for key in ("tilt_deg", "velocity_mps", "angular_velocity_radps", "mass_kg"):
         interval(f"env.falls.{key}", e.falls[key])

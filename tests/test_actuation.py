@@ -126,3 +126,34 @@ def test_a_zero_action_on_the_hold_residual_moves_the_joints_as_locked_does():
 def test_the_hold_residual_is_a_nonnegative_fraction():
     with pytest.raises(ValueError, match="hold_residual"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, hold_residual=-1.0)
+
+
+def _late_shove(**env_kwargs) -> tuple[np.ndarray, int | None]:
+    """Backward T0 at 100 Hz: freed (zero command) for 1.6 s, then full alternating commands for
+    0.4 s; the actuated joint speeds of those last 0.4 s and the step rest was declared at."""
+    env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, seed=0, **env_kwargs)
+    td, rested, speeds = env.reset(), None, []
+    for k in range(200):
+        action = torch.zeros(1, 8) if k < 160 else torch.full((1, 8), 1.0 if (k // 5) % 2 else -1.0)
+        td = env.step(td.set("action", action))
+        if rested is None and env.resting[0]:
+            rested = k
+        if k >= 160:
+            speeds.append(td["next", "actuator_vel"][0].numpy().copy())
+        td = td["next"]
+    return np.array(speeds), rested
+
+
+def test_rest_hold_keeps_the_legs_still_once_the_fall_is_over_whatever_the_policy_commands():
+    """env.rest_hold: after the torso has fallen and slowed below 0.1 m/s, the motors hold that pose
+    and the commands no longer move the joints; without it the same commands swing them."""
+    held, rested = _late_shove(rest_hold=True)
+    free, never = _late_shove()
+    assert never is None and rested is not None and 30 < rested < 160  # rest comes after the fall, before the shove
+    assert np.abs(held).max() < 0.5  # rad/s; measured 0.04 (rest at step 82, 0.83 s)
+    assert np.abs(free).max() > 5 * np.abs(held).max()  # measured 18.7 rad/s
+
+
+def test_rest_hold_needs_a_rest_speed_below_the_falling_speed():
+    with pytest.raises(ValueError, match="rest_speed_mps"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, rest_hold=True, rest_speed_mps=2.0, fallen_speed_mps=1.0)

@@ -115,3 +115,21 @@ def test_a_controller_folder_that_records_mirror_averaging_loads_averaged_unless
     assert isinstance(safefall.load_controller(ROOT / "controllers" / "backward"), MirrorAveraged)  # its config says so
     (tmp_path / "config.yaml").write_text(config.replace("  mirror_average: true\n", ""))  # a folder that names none
     assert not isinstance(safefall.load_controller(tmp_path), MirrorAveraged)
+
+
+def test_a_controller_folder_that_records_the_rest_hold_evaluates_with_it_unless_told_otherwise(tmp_path):
+    """controller.rest_hold in a folder's config.yaml: the motors hold still once the fall is over,
+    in every task and in Python (load_controller's .env_config); results record it; False drops it."""
+    import shutil
+
+    shutil.copy(ROOT / "controllers" / "backward" / "policy.pt", tmp_path / "policy.pt")
+    config = (ROOT / "controllers" / "backward" / "config.yaml").read_text()
+    assert "rest_hold" not in config
+    (tmp_path / "config.yaml").write_text(config.replace("controller:", "controller:\n  rest_hold: true", 1))
+    assert load_policy(tmp_path).rest_hold and not load_policy(tmp_path, rest_hold=False).rest_hold
+    assert not load_policy(ROOT / "controllers" / "backward").rest_hold
+    assert safefall.load_controller(tmp_path).env_config.rest_hold is True
+    case = safefall.test_cases("backward")[:1]
+    held = safefall.evaluate(tmp_path, "backward", cases=case, control_hz=100.0)
+    assert held["rest_hold"] is True
+    assert "rest_hold" not in safefall.evaluate(tmp_path, "backward", cases=case, control_hz=100.0, rest_hold=False)

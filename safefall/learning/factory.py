@@ -45,6 +45,8 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         actuation_delay_ms=float(env_cfg.get("actuation_delay_ms", 0.0)),
         output_noise=float(env_cfg.get("output_noise", 0.0)),
         hold_residual=float(env_cfg.get("hold_residual", 0.0)),
+        rest_hold=bool(env_cfg.get("rest_hold", False)), rest_speed_mps=float(env_cfg.get("rest_hold_speed_mps", 0.1)),
+        fallen_speed_mps=float(env_cfg.get("rest_hold_fallen_mps", 1.0)),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         record_head_acceleration=record_head_acceleration,

@@ -58,7 +58,14 @@ class Controller:
 
     def record(self) -> dict[str, Any]:
         """What results.json and sweep files say about the controller."""
-        return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {})}
+        return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {}),
+                **({"rest_hold": True} if self.rest_hold else {})}
+
+    @property
+    def rest_hold(self) -> bool:
+        """Whether the motors hold still once the fall is over (env.rest_hold, in the env it runs in)."""
+        env = self.runs_in(self.env_cfg) if self.env_cfg is not None else self.env_overrides
+        return bool(env.get("rest_hold", False)) if env is not None else False
 
     def runs_in(self, env_cfg: Any) -> Any:
         """The env configuration this controller runs in, given the caller's: ``env_overrides`` applied."""
@@ -120,15 +127,33 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     return actor, env_cfg
 
 
-def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None) -> Controller:
+def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
+                rest_hold: bool | None = None) -> Controller:
     """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
 
     ``mirror_average`` (see ``policy_controller``): None takes the folder's own choice
     (``controller.mirror_average`` in its config.yaml; off if absent), so a shipped controller acts
     as it was measured. Refused for a policy trained on left or right falls: its mirror image
-    would act on falls it never saw."""
+    would act on falls it never saw. ``rest_hold`` (``controller.rest_hold``): the motors hold
+    still once the fall is over; None takes the folder's ``controller.rest_hold``, else the env it
+    trained in."""
     actor, env_cfg = load_actor(path, device)
-    return policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
+    controller = policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
+    hold = resolve_rest_hold(path, rest_hold)
+    if hold is not None:
+        controller.env_overrides = {**controller.env_overrides, "rest_hold": hold}
+    return controller
+
+
+def resolve_rest_hold(path: str | Path, requested: bool | None) -> bool | None:
+    """``requested``, else the folder's ``controller.rest_hold``; None leaves the training env's
+    ``env.rest_hold`` in force."""
+    if requested is not None:
+        return bool(requested)
+    path = Path(path)
+    config = (path if path.is_dir() else path.parent) / "config.yaml"
+    chosen = load_run_config(config).controller.get("rest_hold") if config.is_file() else None
+    return None if chosen is None else bool(chosen)
 
 
 def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
@@ -160,7 +185,8 @@ def make_controller(cfg: Any) -> Controller:
     if name == "freed":
         return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
     if name == "policy":
-        return load_policy(cfg.checkpoint, cfg.device, cfg.controller.get("mirror_average"))
+        return load_policy(cfg.checkpoint, cfg.device, cfg.controller.get("mirror_average"),
+                           cfg.controller.get("rest_hold"))
     raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
 
 

@@ -105,6 +105,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
     card["mirror_average"] = bool(r.get("mirror_average", False))  # the cases' commands
     config = folder / "config.yaml"  # train.mirror_average: curve.json's validations were mirror-averaged too
     card["selected_mirror_average"] = bool(config.is_file() and load_run_config(config).train.get("mirror_average"))
+    card["rest_hold"] = bool(r.get("rest_hold", False))  # the cases ran with the motors holding still after rest
     train = r.get("train") or {}
     if train:
         card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
@@ -190,13 +191,17 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
     if any(c.get("selected_mirror_average") for c in cards):
         foot += ("; (mirror avg throughout): the validation falls that selected the checkpoint were run "
                  "mirror-averaged too (train.mirror_average), and so were the cases")
+    if any(c.get("rest_hold") for c in cards):
+        foot += ("; (rest hold): the cases were run with the motors holding still once the fall was over "
+                 "(controller.rest_hold), which training did not use unless its env.rest_hold says so")
     return format_rows(header, rows, foot, markdown)
 
 
 def _mirror_label(card: dict[str, Any]) -> str:
+    held = " (rest hold)" if card.get("rest_hold") else ""
     if card.get("selected_mirror_average"):
-        return " (mirror avg throughout)"
-    return " (mirror avg)" if card.get("mirror_average") else ""
+        return " (mirror avg throughout)" + held
+    return (" (mirror avg)" if card.get("mirror_average") else "") + held
 
 
 def main(argv: Sequence[str] | None = None) -> None:

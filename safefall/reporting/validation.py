@@ -186,6 +186,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mirror-average", action="store_true",
                         help="also the policy averaged with its mirror image (controller.mirror_average), "
                              "a column 'mirror_avg' between the policy and locked")
+    parser.add_argument("--rest-hold", action="store_true",
+                        help="also the policy holding still once the fall is over (controller.rest_hold), "
+                             "a column 'rest_hold' between the policy and locked")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -206,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
     falls, hz = validator.falls, validator.validation_rate[0]
     hits = {}
     terms = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold):
         results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
         if args.terms:
@@ -226,13 +229,16 @@ def main(argv: list[str] | None = None) -> None:
                                                "episode_sums": terms}, indent=1))
 
 
-def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False) -> list[tuple[str, Controller]]:
-    """The report's columns: the trained policy in ``folder``, with ``mirror_average`` also the
-    policy averaged with its mirror image, and the locked baseline."""
+def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False,
+                       rest_hold: bool = False) -> list[tuple[str, Controller]]:
+    """The report's columns: the trained policy in ``folder`` as its folder configures it, with
+    ``mirror_average`` also the policy averaged with its mirror image, with ``rest_hold`` also the
+    policy holding still once the fall is over, and the locked baseline."""
     from omegaconf import OmegaConf
 
     mirrored = [("mirror_avg", load_policy(folder, mirror_average=True))] if mirror_average else []
-    return [("policy", load_policy(folder)), *mirrored,
+    held = [("rest_hold", load_policy(folder, rest_hold=True))] if rest_hold else []
+    return [("policy", load_policy(folder)), *mirrored, *held,
             ("locked", make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))]
 
 
@@ -244,7 +250,7 @@ def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
     falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
     hz, substeps = control_rate(cfg.env, args.hz) if args.hz else validator.test_rate
     table = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold):
         results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
         table[name] = head_hits_near_cases(validator.cases, results, args.near_cases)
     print(f"{cfg.direction.name}: head-hit share over {args.near_cases} jittered copies of each test case "

@@ -21,6 +21,13 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
   before the motor model, so the action is a residual on the locked hold (residual policy
   learning, Silver et al. 2018) and a zero action is the locked baseline within the motors'
   torque-speed envelope.
+* ``rest_hold`` (not in the thesis, off by default): once the fall is over, the exoskeleton holds
+  still. The torso IMU's velocity, a sensor the policy reads, decides it: after it has exceeded
+  ``fallen_speed_mps`` (the pilot is falling) and then dropped below ``rest_speed_mps`` (the
+  rubric's rest speed), the motors hold the joint angles of that moment with the locked
+  baseline's spring-damper, within the motor envelope, and the policy's actions are ignored to the
+  episode's end. A real exoskeleton's fall state machine would do the same; the late leg swings
+  into end stops that E4 reads as jitter after rest (docs/experiments.md) are the policy's.
 * The fall's total mass comes from its ``FallSpec`` (the sampler draws it, 4.1.2 item 4) and is
   set in one place, ``set_total_mass``; the ``mass`` observation is that total (kg), read back
   with ``mj_getTotalmass``.
@@ -125,6 +132,9 @@ class FallEnv(EnvBase):
         actuation_delay_ms: float = 0.0,
         output_noise: float = 0.0,
         hold_residual: float = 0.0,
+        rest_hold: bool = False,
+        rest_speed_mps: float = 0.1,
+        fallen_speed_mps: float = 1.0,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -145,6 +155,9 @@ class FallEnv(EnvBase):
             raise ValueError(f"output_noise must be >= 0, got {output_noise}")
         if hold_residual < 0:
             raise ValueError(f"hold_residual (fraction of the locked hold the motors add) must be >= 0, got {hold_residual}")
+        if not 0 < rest_speed_mps < fallen_speed_mps:
+            raise ValueError(f"rest_hold needs 0 < rest_speed_mps < fallen_speed_mps, got {rest_speed_mps} and "
+                             f"{fallen_speed_mps} (the torso must first fall faster than it rests)")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.num_envs = n = int(num_envs)
         self.falls = falls
@@ -156,6 +169,8 @@ class FallEnv(EnvBase):
         self.locked_stiffness = locked_stiffness
         self.locked_damping = locked_damping
         self.hold_residual = float(hold_residual) if actuation == "motors" else 0.0
+        self.rest_hold = bool(rest_hold) and actuation == "motors"
+        self.rest_speed_mps, self.fallen_speed_mps = float(rest_speed_mps), float(fallen_speed_mps)
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
         self.physics = physics or PhysicsConfig()
@@ -189,6 +204,10 @@ class FallEnv(EnvBase):
         self._left_start = np.zeros((n, len(ACTUATED_JOINTS), 2), dtype=bool)  # for the range-end term
         self._action_prev = np.zeros((n, len(ACTUATED_JOINTS)))  # for the action-rate term: the last command
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
+        self._fallen = np.zeros(n, dtype=bool)  # rest_hold: the torso has moved faster than fallen_speed_mps
+        self._resting = np.zeros(n, dtype=bool)  # rest_hold: holding _q_rest, actions ignored
+        self._q_rest = np.zeros((n, len(ACTUATED_JOINTS)))
+        self._torso_velocity = h.sensor_slices["velocity"][3 * IMU_SITES.index("imu_torso"):][:3]
         self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
         self._make_specs()
@@ -303,6 +322,7 @@ class FallEnv(EnvBase):
         self._head_prev[i] = h.head_height(d)
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
         self._action_prev[i] = 0.0  # the action filter's reset state
+        self._fallen[i] = self._resting[i] = False
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -325,8 +345,14 @@ class FallEnv(EnvBase):
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
-                command = (np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
-                                   d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0) if self.hold_residual else action)
+                if self._resting[i]:  # rest_hold: the pose of the moment of rest, the policy ignored
+                    command = np.clip(self._hold_torque(i, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof],
+                                                        self._q_rest[i]) / h.gear, -1.0, 1.0)
+                elif self.hold_residual:
+                    command = np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
+                                      d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0)
+                else:
+                    command = action
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
@@ -341,6 +367,12 @@ class FallEnv(EnvBase):
             peak = max(peak, total)
             if self.record_head:
                 self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
+        if self.rest_hold and not self._resting[i]:  # decided once per control step, on the sensor the policy reads
+            speed = float(np.linalg.norm(d.sensordata[self._torso_velocity]))
+            self._fallen[i] |= speed > self.fallen_speed_mps
+            if self._fallen[i] and speed < self.rest_speed_mps:
+                self._resting[i] = True
+                self._q_rest[i] = d.qpos[h.actuated_qpos]
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
         warning = d.warning
         if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
@@ -351,11 +383,18 @@ class FallEnv(EnvBase):
                 "Try more substeps (a smaller timestep) or softer contacts (env.physics.contact_solref).")
         return peak
 
-    def _hold_torque(self, i: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """The locked baseline's spring-damper torque (Nm) about fall i's initial pose at joint
-        angles ``q`` and speeds ``qd``: what locked joints feel (the ``actuator_torque`` input of a
-        locked fall) and what ``hold_residual`` adds, as a share of peak torque, to the motors' command."""
-        return -self.locked_stiffness * (q - self._q0_actuated[i]) - self.locked_damping * qd
+    def _hold_torque(self, i: int, q: np.ndarray, qd: np.ndarray, about: np.ndarray | None = None) -> np.ndarray:
+        """The locked baseline's spring-damper torque (Nm) about fall i's initial pose (or ``about``) at
+        joint angles ``q`` and speeds ``qd``: what locked joints feel (the ``actuator_torque`` input of a
+        locked fall), what ``hold_residual`` adds, as a share of peak torque, to the motors' command,
+        and what ``rest_hold`` commands once the fall has come to rest."""
+        target = self._q0_actuated[i] if about is None else about
+        return -self.locked_stiffness * (q - target) - self.locked_damping * qd
+
+    @property
+    def resting(self) -> np.ndarray:
+        """[N] bool: which falls ``rest_hold`` is holding still (a copy)."""
+        return self._resting.copy()
 
     def _approach_speeds(self, m, d, contacts, parts, geoms, hit, buf: np.ndarray) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
