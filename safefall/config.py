@@ -53,6 +53,8 @@ class EnvConfig:
     rest_hold: bool = False  # not in the thesis: once the torso IMU's speed has passed rest_hold_fallen_mps and dropped below rest_hold_speed_mps, the motors hold that moment's joint angles (the locked spring-damper) and ignore the policy to the episode's end
     rest_hold_speed_mps: float = 0.1  # rest_hold: torso speed below which the fall is over (the rubric's rest speed)
     rest_hold_fallen_mps: float = 1.0  # rest_hold: torso speed that says the pilot is falling (rest is looked for only after it)
+    rest_hold_dwell_s: float = 0.0  # rest_hold: how long the torso must stay below rest_hold_speed_mps before the hold (0 = at once)
+    rest_hold_rate_radps: Optional[float] = None  # rest_hold: also the torso gyro's rate below this (rad/s) to count as rest; null = speed alone
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
@@ -426,6 +428,7 @@ def validate(cfg: Any) -> None:
                               f"physics steps ({step_ms:g} ms); choose a multiple of {step_ms:g} ms")
     positive("env.output_noise", e.output_noise, strict=False)
     positive("env.hold_residual", e.hold_residual, strict=False)
+    positive("env.rest_hold_dwell_s", e.rest_hold_dwell_s, strict=False)
     if not 0 < e.rest_hold_speed_mps < e.rest_hold_fallen_mps:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")

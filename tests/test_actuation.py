@@ -154,6 +154,15 @@ def test_rest_hold_keeps_the_legs_still_once_the_fall_is_over_whatever_the_polic
     assert np.abs(free).max() > 5 * np.abs(held).max()  # measured 18.7 rad/s
 
 
+def test_a_rest_dwell_or_a_rate_limit_delays_the_hold_until_the_torso_has_stayed_still():
+    """env.rest_hold_dwell_s / rest_hold_rate_radps: rest must last, or the torso must also stop
+    turning, so the hold comes later than at the first slow moment, never earlier."""
+    _, at_once = _late_shove(rest_hold=True)
+    _, dwelt = _late_shove(rest_hold=True, rest_dwell_s=0.2)
+    _, still = _late_shove(rest_hold=True, rest_rate_radps=0.05)
+    assert dwelt >= at_once + 19 and still > at_once  # 100 Hz steps; measured 82, 101 and 85
+
+
 def test_rest_hold_needs_a_rest_speed_below_the_falling_speed():
     with pytest.raises(ValueError, match="rest_speed_mps"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, rest_hold=True, rest_speed_mps=2.0, fallen_speed_mps=1.0)

@@ -35,6 +35,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.output_noise=-0.1", "env.output_noise"),
     ("env.hold_residual=-1", "env.hold_residual"),
     ("env.rest_hold_speed_mps=2", "env.rest_hold_speed_mps"),
+    ("env.rest_hold_dwell_s=-1", "env.rest_hold_dwell_s"),
     ("train.mirror_fraction=1.5", "train.mirror_fraction"),
     ("controller.mirror_average=true", "controller.mirror_average"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),

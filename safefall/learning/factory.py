@@ -47,6 +47,8 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         hold_residual=float(env_cfg.get("hold_residual", 0.0)),
         rest_hold=bool(env_cfg.get("rest_hold", False)), rest_speed_mps=float(env_cfg.get("rest_hold_speed_mps", 0.1)),
         fallen_speed_mps=float(env_cfg.get("rest_hold_fallen_mps", 1.0)),
+        rest_dwell_s=float(env_cfg.get("rest_hold_dwell_s", 0.0)),
+        rest_rate_radps=None if env_cfg.get("rest_hold_rate_radps") is None else float(env_cfg.rest_hold_rate_radps),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         record_head_acceleration=record_head_acceleration,

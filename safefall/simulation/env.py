@@ -23,8 +23,8 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
   torque-speed envelope.
 * ``rest_hold`` (not in the thesis, off by default): once the fall is over, the exoskeleton holds
   still. The torso IMU's velocity, a sensor the policy reads, decides it: after it has exceeded
-  ``fallen_speed_mps`` (the pilot is falling) and then dropped below ``rest_speed_mps`` (the
-  rubric's rest speed), the motors hold the joint angles of that moment with the locked
+  ``fallen_speed_mps`` (the pilot is falling) and then stayed below ``rest_speed_mps`` (the
+  rubric's rest speed) for ``rest_dwell_s`` (with ``rest_rate_radps``, its gyro also below that), the motors hold the joint angles of that moment with the locked
   baseline's spring-damper, within the motor envelope, and the policy's actions are ignored to the
   episode's end. A real exoskeleton's fall state machine would do the same; the late leg swings
   into end stops that E4 reads as jitter after rest (docs/experiments.md) are the policy's.
@@ -135,6 +135,8 @@ class FallEnv(EnvBase):
         rest_hold: bool = False,
         rest_speed_mps: float = 0.1,
         fallen_speed_mps: float = 1.0,
+        rest_dwell_s: float = 0.0,
+        rest_rate_radps: float | None = None,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -158,6 +160,9 @@ class FallEnv(EnvBase):
         if not 0 < rest_speed_mps < fallen_speed_mps:
             raise ValueError(f"rest_hold needs 0 < rest_speed_mps < fallen_speed_mps, got {rest_speed_mps} and "
                              f"{fallen_speed_mps} (the torso must first fall faster than it rests)")
+        if rest_dwell_s < 0:
+            raise ValueError(f"rest_dwell_s (how long the torso must stay slow before rest_hold holds) must be >= 0, "
+                             f"got {rest_dwell_s}")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.num_envs = n = int(num_envs)
         self.falls = falls
@@ -171,6 +176,8 @@ class FallEnv(EnvBase):
         self.hold_residual = float(hold_residual) if actuation == "motors" else 0.0
         self.rest_hold = bool(rest_hold) and actuation == "motors"
         self.rest_speed_mps, self.fallen_speed_mps = float(rest_speed_mps), float(fallen_speed_mps)
+        self.rest_dwell_s = float(rest_dwell_s)
+        self.rest_rate_radps = None if rest_rate_radps is None else float(rest_rate_radps)
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
         self.physics = physics or PhysicsConfig()
@@ -206,8 +213,10 @@ class FallEnv(EnvBase):
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._fallen = np.zeros(n, dtype=bool)  # rest_hold: the torso has moved faster than fallen_speed_mps
         self._resting = np.zeros(n, dtype=bool)  # rest_hold: holding _q_rest, actions ignored
+        self._slow_s = np.zeros(n)  # rest_hold: how long the fallen torso has stayed below rest_speed_mps
         self._q_rest = np.zeros((n, len(ACTUATED_JOINTS)))
         self._torso_velocity = h.sensor_slices["velocity"][3 * IMU_SITES.index("imu_torso"):][:3]
+        self._torso_gyro = h.sensor_slices["gyro"][3 * IMU_SITES.index("imu_torso"):][:3]
         self._layout, self._width = _columns()
         self._buf = np.zeros(12)  # mj_contactForce / mj_objectVelocity outputs
         self._make_specs()
@@ -323,6 +332,7 @@ class FallEnv(EnvBase):
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
         self._action_prev[i] = 0.0  # the action filter's reset state
         self._fallen[i] = self._resting[i] = False
+        self._slow_s[i] = 0.0
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -370,7 +380,11 @@ class FallEnv(EnvBase):
         if self.rest_hold and not self._resting[i]:  # decided once per control step, on the sensor the policy reads
             speed = float(np.linalg.norm(d.sensordata[self._torso_velocity]))
             self._fallen[i] |= speed > self.fallen_speed_mps
-            if self._fallen[i] and speed < self.rest_speed_mps:
+            slow = self._fallen[i] and speed < self.rest_speed_mps
+            if slow and self.rest_rate_radps is not None:  # and not turning: a torso pivoting about its IMU is not at rest
+                slow = float(np.linalg.norm(d.sensordata[self._torso_gyro])) < self.rest_rate_radps
+            self._slow_s[i] = self._slow_s[i] + self.control_dt if slow else 0.0
+            if slow and self._slow_s[i] >= self.rest_dwell_s - 1e-9:
                 self._resting[i] = True
                 self._q_rest[i] = d.qpos[h.actuated_qpos]
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
