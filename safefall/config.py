@@ -55,6 +55,7 @@ class EnvConfig:
     rest_hold_fallen_mps: float = 1.0  # rest_hold: torso speed that says the pilot is falling (rest is looked for only after it)
     rest_hold_dwell_s: float = 0.0  # rest_hold: how long the torso must stay below rest_hold_speed_mps before the hold (0 = at once)
     rest_hold_rate_radps: Optional[float] = None  # rest_hold: also the torso gyro's rate below this (rad/s) to count as rest; null = speed alone
+    rest_hold_min_tilt_deg: Optional[float] = None  # rest_hold: also the torso tilted at least this far from upright (deg; the pilot lying) to count as rest; null = any tilt
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py

@@ -163,6 +163,12 @@ def test_a_rest_dwell_or_a_rate_limit_delays_the_hold_until_the_torso_has_stayed
     assert dwelt >= at_once + 19 and still > at_once  # 100 Hz steps; measured 82, 101 and 85
 
 
+def test_a_tilt_limit_holds_only_a_pilot_lying_at_least_that_far_from_upright():
+    """env.rest_hold_min_tilt_deg: backward T0 ends on the back, tilted past 60 deg but not 89."""
+    assert _late_shove(rest_hold=True, rest_min_tilt_deg=60)[1] == _late_shove(rest_hold=True)[1]
+    assert _late_shove(rest_hold=True, rest_min_tilt_deg=89)[1] is None
+
+
 def test_rest_hold_needs_a_rest_speed_below_the_falling_speed():
     with pytest.raises(ValueError, match="rest_speed_mps"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, rest_hold=True, rest_speed_mps=2.0, fallen_speed_mps=1.0)

@@ -49,6 +49,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         fallen_speed_mps=float(env_cfg.get("rest_hold_fallen_mps", 1.0)),
         rest_dwell_s=float(env_cfg.get("rest_hold_dwell_s", 0.0)),
         rest_rate_radps=None if env_cfg.get("rest_hold_rate_radps") is None else float(env_cfg.rest_hold_rate_radps),
+        rest_min_tilt_deg=None if env_cfg.get("rest_hold_min_tilt_deg") is None else float(env_cfg.rest_hold_min_tilt_deg),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         record_head_acceleration=record_head_acceleration,

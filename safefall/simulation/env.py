@@ -24,7 +24,8 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
 * ``rest_hold`` (not in the thesis, off by default): once the fall is over, the exoskeleton holds
   still. The torso IMU's velocity, a sensor the policy reads, decides it: after it has exceeded
   ``fallen_speed_mps`` (the pilot is falling) and then stayed below ``rest_speed_mps`` (the
-  rubric's rest speed) for ``rest_dwell_s`` (with ``rest_rate_radps``, its gyro also below that), the motors hold the joint angles of that moment with the locked
+  rubric's rest speed) for ``rest_dwell_s`` (with ``rest_rate_radps``, its gyro also below that; with ``rest_min_tilt_deg``, the torso tilted at
+  least that far from upright, the pilot lying), the motors hold the joint angles of that moment with the locked
   baseline's spring-damper, within the motor envelope, and the policy's actions are ignored to the
   episode's end. A real exoskeleton's fall state machine would do the same; the late leg swings
   into end stops that E4 reads as jitter after rest (docs/experiments.md) are the policy's.
@@ -137,6 +138,7 @@ class FallEnv(EnvBase):
         fallen_speed_mps: float = 1.0,
         rest_dwell_s: float = 0.0,
         rest_rate_radps: float | None = None,
+        rest_min_tilt_deg: float | None = None,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -178,6 +180,7 @@ class FallEnv(EnvBase):
         self.rest_speed_mps, self.fallen_speed_mps = float(rest_speed_mps), float(fallen_speed_mps)
         self.rest_dwell_s = float(rest_dwell_s)
         self.rest_rate_radps = None if rest_rate_radps is None else float(rest_rate_radps)
+        self._rest_max_cos_tilt = None if rest_min_tilt_deg is None else float(np.cos(np.radians(rest_min_tilt_deg)))
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
         self.physics = physics or PhysicsConfig()
@@ -383,6 +386,8 @@ class FallEnv(EnvBase):
             slow = self._fallen[i] and speed < self.rest_speed_mps
             if slow and self.rest_rate_radps is not None:  # and not turning: a torso pivoting about its IMU is not at rest
                 slow = float(np.linalg.norm(d.sensordata[self._torso_gyro])) < self.rest_rate_radps
+            if slow and self._rest_max_cos_tilt is not None:  # and lying: the torso tilted at least that far
+                slow = h.torso_cos_tilt(d) <= self._rest_max_cos_tilt  # what the torso IMU's gravity reading gives
             self._slow_s[i] = self._slow_s[i] + self.control_dt if slow else 0.0
             if slow and self._slow_s[i] >= self.rest_dwell_s - 1e-9:
                 self._resting[i] = True
