@@ -21,15 +21,25 @@ from safefall.checkpoint import write_json_atomic
 FILE = "provenance.json"
 
 
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo`` on Linux, else what ``platform`` knows)."""
+def _first_cpu() -> dict[str, str]:
+    """The first processor's fields of ``/proc/cpuinfo`` (Linux); empty elsewhere."""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            if not line.strip():
+                if fields:
+                    break
+                continue
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    return fields
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else what ``platform`` knows)."""
+    return _first_cpu().get("model name") or platform.processor() or platform.machine()
 
 
 def cpu_signature() -> str | None:
@@ -37,21 +47,11 @@ def cpu_signature() -> str | None:
     apart CPUs that share a generic model name (virtual machines often report only "AMD EPYC")."""
     import hashlib
 
-    try:
-        fields = {}
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            key = key.strip()
-            if key in ("cpu family", "model", "stepping", "flags") and key not in fields:
-                fields[key] = value.strip()
-            if not line.strip() and fields:
-                break
-    except OSError:
+    cpu = _first_cpu()
+    if not cpu:
         return None
-    if not fields:
-        return None
-    flags = hashlib.sha256(fields.get("flags", "").encode()).hexdigest()[:12]
-    return f"family {fields.get('cpu family', '?')} model {fields.get('model', '?')} stepping {fields.get('stepping', '?')} flags {flags}"
+    flags = hashlib.sha256(cpu.get("flags", "").encode()).hexdigest()[:12]
+    return f"family {cpu.get('cpu family', '?')} model {cpu.get('model', '?')} stepping {cpu.get('stepping', '?')} flags {flags}"
 
 
 def git_commit(where: Path | None = None) -> str | None:

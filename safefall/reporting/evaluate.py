@@ -122,9 +122,15 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
         actor.load_state_dict(saved["actor"])
     except (KeyError, RuntimeError, TypeError) as err:
         raise ckpt.CheckpointError(f"{file} is not a safefall policy ({err})") from None
-    config = file.parent / "config.yaml"
-    env_cfg = load_run_config(config).env if config.is_file() else None
-    return actor, env_cfg
+    run = folder_run_config(file)
+    return actor, run.env if run is not None else None
+
+
+def folder_run_config(path: str | Path) -> Any:
+    """The run configuration beside a policy: ``config.yaml`` in the folder ``path`` is or holds; None if absent."""
+    path = Path(path)
+    config = (path if path.is_dir() else path.parent) / "config.yaml"
+    return load_run_config(config) if config.is_file() else None
 
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
@@ -150,9 +156,8 @@ def resolve_rest_hold(path: str | Path, requested: bool | None) -> bool | None:
     ``env.rest_hold`` in force."""
     if requested is not None:
         return bool(requested)
-    path = Path(path)
-    config = (path if path.is_dir() else path.parent) / "config.yaml"
-    chosen = load_run_config(config).controller.get("rest_hold") if config.is_file() else None
+    run = folder_run_config(path)
+    chosen = run.controller.get("rest_hold") if run is not None else None
     return None if chosen is None else bool(chosen)
 
 
@@ -162,9 +167,7 @@ def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
     checkpoint averaged acts averaged); True is refused for a policy whose training falls are not mirror-invariant."""
     from safefall.simulation.symmetry import MIRROR_INVARIANT
 
-    path = Path(path)
-    config = (path if path.is_dir() else path.parent) / "config.yaml"
-    run = load_run_config(config) if config.is_file() else None
+    run = folder_run_config(path)
     if requested is None and run is not None:  # a shipped folder's controller.mirror_average, else train.mirror_average
         chosen = run.controller.get("mirror_average")
         requested = chosen if chosen is not None else run.train.get("mirror_average", False)

@@ -171,7 +171,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
         star = lambda key: "*" if key in m else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
-            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + _mirror_label(c),
+            run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + _controller_label(c),
             c["direction"], f"{c['head_hits']}/{c['cases']}{star('head_hits')}",
             f(c["max_head_impact_velocity_mps"], "{:.2f}") + star("max_head_impact_velocity_mps"),
             f(c["torso_waist_above_baseline"], "{}") + star("torso_waist_above_baseline"),
@@ -197,7 +197,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
     return format_rows(header, rows, foot, markdown)
 
 
-def _mirror_label(card: dict[str, Any]) -> str:
+def _controller_label(card: dict[str, Any]) -> str:
     held = " (rest hold)" if card.get("rest_hold") else ""
     if card.get("selected_mirror_average"):
         return " (mirror avg throughout)" + held
