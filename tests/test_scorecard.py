@@ -123,3 +123,23 @@ def test_a_run_that_selected_its_checkpoint_mirror_averaged_says_so(tmp_path):
     OmegaConf.save(config, run / "config.yaml")
     text = format_scorecards([scorecard(run)])
     assert "(mirror avg throughout)" in text and "the validation rates by the policy alone" not in text
+
+
+def test_a_rubric_mean_below_the_thesiss_outside_the_bar_is_marked_not_missed():
+    """Known answer: the shipped backward controller's E1 (2.0) and E3 (2.89: the head's centre
+    below 0.3 m in T_AB) are below Table 5.2's 2.7 and 3.0, its E6 (3.0) is not below 2.9; E1
+    and E3 are outside issue 17's bar, so they are marked, not misses."""
+    card = scorecard(ROOT / "controllers" / "backward")
+    assert card["below_thesis"] == ["E1", "E3"]
+    assert card["misses"] == ["E4"]
+    row = format_scorecards([card]).splitlines()
+    assert any("2.00\u2020" in line and "2.89\u2020" in line for line in row)
+
+
+def test_a_head_kept_high_in_every_case_clears_the_e3_mark(tmp_path):
+    run = _backward_copy(tmp_path)
+    results = json.loads((run / "results.json").read_text())
+    for case in results["cases"].values():
+        case["rubric"]["E3"] = 3
+    (run / "results.json").write_text(json.dumps(results))
+    assert "E3" not in scorecard(run)["below_thesis"]

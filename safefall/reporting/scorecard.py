@@ -9,7 +9,8 @@ the peak speed while a motor drives its joint, held to the motor envelope's no-l
 
 It reads what a training run writes (``results.json`` with its baseline, ``curve.json``): a run
 directory or a shipped controller folder. The bar of issue "Controllers v2" (the thesis's chapter
-5, beaten) is checked where a direction has one (:data:`BARS`); ``*`` marks a miss.
+5, beaten) is checked where a direction has one (:data:`BARS`); ``*`` marks a miss, and a dagger a rubric mean
+outside the bar below the thesis's own (:data:`THESIS_RUBRIC`).
 
 ``python -m safefall.reporting.scorecard RUN_DIR [RUN_DIR ...] [--markdown]``
 """
@@ -40,6 +41,13 @@ CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 BARS: dict[str, dict[str, float]] = {
     "forward": {"head_hits": 1, "validation": 0.10, "E2": 2.6, "E4": 2.6, "E5": 2.3},
     "backward": {"head_hits": 0, "validation": 0.05, "E2": 3.0, "E4": 3.0, "E5": 2.0},
+}
+#: The thesis's own rubric means over its nine cases (Tables 5.1 and 5.2, scored by eye). The bar
+#: holds E2, E4 and E5 to them; E1, E3 and E6 are outside it, but a reviewer reads every criterion
+#: the thesis scored, so a mean below the thesis's there is marked too (``below_thesis``, a dagger).
+THESIS_RUBRIC: dict[str, dict[str, float]] = {
+    "forward": {"E1": 1.9, "E2": 2.6, "E3": 2.2, "E4": 2.6, "E5": 2.3, "E6": 1.8},
+    "backward": {"E1": 2.7, "E2": 3.0, "E3": 3.0, "E4": 3.0, "E5": 2.0, "E6": 2.9},
 }
 HEAD_VELOCITY_BAR_MPS = 3.5
 OVERSHOOT_BAR_DEG = 2.0
@@ -118,6 +126,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         sel = curve.get("selected") or train.get("selected") or {}
         card["validation_selected"], card["selected_steps"] = sel.get("validation_head_hit_rate"), sel.get("env_steps")
     card["misses"] = misses(card)
+    card["below_thesis"] = below_thesis(card)
     if r["direction"] == "any":
         card["by_direction"] = {}
         for d in DIRECTIONS:
@@ -127,6 +136,7 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
                             card["no_load_speed_radps"])
                 sub["part"] = d
                 sub["misses"] = misses(sub)
+                sub["below_thesis"] = below_thesis(sub)
                 card["by_direction"][d] = sub
     return card
 
@@ -160,6 +170,18 @@ def misses(card: dict[str, Any]) -> list[str]:
     return out
 
 
+def below_thesis(card: dict[str, Any]) -> list[str]:
+    """The rubric criteria outside the bar (E1, E3, E6) whose nine-case mean is below the thesis's
+    (:data:`THESIS_RUBRIC`): not a miss of issue 17's bar, but what a reviewer comparing with
+    chapter 5 would see (a controller that stops shaking by letting the head come lower reads
+    E3 below the thesis's 3.0 backward)."""
+    thesis = THESIS_RUBRIC.get(card["direction"])
+    bar = BARS.get(card["direction"], {})
+    if thesis is None or card["rubric"] is None:
+        return []
+    return [e for e in CRITERIA if e not in bar and card["rubric"][e] < thesis[e] - 1e-9]
+
+
 def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> str:
     """One row per run; ``*`` after a value that misses the bar."""
     f = lambda x, fmt: "-" if x is None else fmt.format(x)  # noqa: E731
@@ -167,8 +189,8 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
               *CRITERIA, "overshoot deg", "peak speed (base) rad/s", "driven speed rad/s", "steps", "min"]
     rows = []
     for c in [row for card in cards for row in (card, *card.get("by_direction", {}).values())]:
-        m = set(c["misses"])
-        star = lambda key: "*" if key in m else ""  # noqa: E731
+        m, low = set(c["misses"]), set(c.get("below_thesis", ()))
+        star = lambda key: "*" if key in m else "\u2020" if key in low else ""  # noqa: E731
         rub = c["rubric"] or {}
         rows.append([
             run_label(Path(c["run"])) + (f" [{c['part']}]" if "part" in c else "") + _controller_label(c),
@@ -184,7 +206,8 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
             f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}"),
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
-            "own validation falls (4.1.2's uniform ones unless the run mixed its falls)")
+            "own validation falls (4.1.2's uniform ones unless the run mixed its falls); \u2020 below the thesis's own mean "
+            "(Tables 5.1 and 5.2; scorecard.THESIS_RUBRIC) on a criterion outside the bar")
     if any(c.get("mirror_average") and not c.get("selected_mirror_average") for c in cards):
         foot += ("; (mirror avg): the cases were run mirror-averaged (controller.mirror_average), the validation "
                  "rates by the policy alone, as training selected it")
