@@ -34,20 +34,23 @@ from safefall.simulation.falls import DIRECTIONS
 
 CRITERIA = ("E1", "E2", "E3", "E4", "E5", "E6")
 
-#: Issue "Controllers v2"'s bar per direction: at most this many of the nine cases with a head hit,
-#: every head impact below 3.5 m/s, no case above the baseline's torso/waist force, a validation
-#: head-hit rate at most this (on 4.1.2's uniform falls), the rubric means at least the thesis's,
-#: at most 2 deg past a range end, the last checkpoint within 0.05 of the selected one.
-BARS: dict[str, dict[str, float]] = {
-    "forward": {"head_hits": 1, "validation": 0.10, "E2": 2.6, "E4": 2.6, "E5": 2.3},
-    "backward": {"head_hits": 0, "validation": 0.05, "E2": 3.0, "E4": 3.0, "E5": 2.0},
-}
-#: The thesis's own rubric means over its nine cases (Tables 5.1 and 5.2, scored by eye). The bar
-#: holds E2, E4 and E5 to them; E1, E3 and E6 are outside it, but a reviewer reads every criterion
-#: the thesis scored, so a mean below the thesis's there is marked too (``below_thesis``, a dagger).
+#: The thesis's own rubric means over its nine cases (Tables 5.1 and 5.2, scored by eye).
 THESIS_RUBRIC: dict[str, dict[str, float]] = {
     "forward": {"E1": 1.9, "E2": 2.6, "E3": 2.2, "E4": 2.6, "E5": 2.3, "E6": 1.8},
     "backward": {"E1": 2.7, "E2": 3.0, "E3": 3.0, "E4": 3.0, "E5": 2.0, "E6": 2.9},
+}
+#: The criteria the bar holds to the thesis's means. E1, E3 and E6 are outside it, but a reviewer
+#: reads every criterion the thesis scored, so a mean below the thesis's there is marked too
+#: (``below_thesis``, a dagger).
+BAR_RUBRIC = ("E2", "E4", "E5")
+#: Issue "Controllers v2"'s bar per direction: at most this many of the nine cases with a head hit,
+#: every head impact below 3.5 m/s, no case above the baseline's torso/waist force, a validation
+#: head-hit rate at most this (on 4.1.2's uniform falls), the rubric means of BAR_RUBRIC at least
+#: the thesis's, at most 2 deg past a range end, the last checkpoint within 0.05 of the selected one.
+BARS: dict[str, dict[str, float]] = {
+    d: {**counts, **{e: THESIS_RUBRIC[d][e] for e in BAR_RUBRIC}}
+    for d, counts in {"forward": {"head_hits": 1, "validation": 0.10},
+                      "backward": {"head_hits": 0, "validation": 0.05}}.items()
 }
 HEAD_VELOCITY_BAR_MPS = 3.5
 OVERSHOOT_BAR_DEG = 2.0
@@ -159,7 +162,7 @@ def misses(card: dict[str, Any]) -> list[str]:
     if card["validation_last"] is not None and card["validation_selected"] is not None \
             and card["validation_last"] > card["validation_selected"] + HOLD_BAR:
         out.append("validation_last")
-    for e in ("E2", "E4", "E5"):
+    for e in BAR_RUBRIC:
         if card["rubric"] is not None and card["rubric"][e] < bar[e] - 1e-9:
             out.append(e)
     if card["max_overshoot_deg"] is not None and card["max_overshoot_deg"] > OVERSHOOT_BAR_DEG:
@@ -176,10 +179,9 @@ def below_thesis(card: dict[str, Any]) -> list[str]:
     chapter 5 would see (a controller that stops shaking by letting the head come lower reads
     E3 below the thesis's 3.0 backward)."""
     thesis = THESIS_RUBRIC.get(card["direction"])
-    bar = BARS.get(card["direction"], {})
     if thesis is None or card["rubric"] is None:
         return []
-    return [e for e in CRITERIA if e not in bar and card["rubric"][e] < thesis[e] - 1e-9]
+    return [e for e in CRITERIA if e not in BAR_RUBRIC and card["rubric"][e] < thesis[e] - 1e-9]
 
 
 def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> str:
