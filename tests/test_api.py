@@ -122,10 +122,13 @@ def test_a_controller_folder_that_records_the_rest_hold_evaluates_with_it_unless
     in every task and in Python (load_controller's .env_config); results record it; False drops it."""
     import shutil
 
+    from omegaconf import OmegaConf
+
     shutil.copy(ROOT / "controllers" / "backward" / "policy.pt", tmp_path / "policy.pt")
-    config = (ROOT / "controllers" / "backward" / "config.yaml").read_text()
-    assert "rest_hold" not in config
-    (tmp_path / "config.yaml").write_text(config.replace("controller:", "controller:\n  rest_hold: true", 1))
+    config = OmegaConf.load(ROOT / "controllers" / "backward" / "config.yaml")
+    assert not config.controller.get("rest_hold") and not config.env.get("rest_hold")
+    config.controller.rest_hold = True
+    OmegaConf.save(config, tmp_path / "config.yaml")
     assert load_policy(tmp_path).rest_hold and not load_policy(tmp_path, rest_hold=False).rest_hold
     assert not load_policy(ROOT / "controllers" / "backward").rest_hold
     assert safefall.load_controller(tmp_path).env_config.rest_hold is True

@@ -12,17 +12,18 @@ from conftest import ROOT
 
 def test_the_shipped_backward_controller_scores_as_its_files_say():
     """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
-    torso/waist contact, validation 0.031 (8 of 256) at its selected checkpoint and 0.051 (13 of
-    256) at its last, within the bar's 0.05 and its hold of 0.05, the motors driving their joints
-    at no more than the 10 rad/s no-load speed, and E4 2.8 (mirror-averaged, as it ships) below the
-    thesis's 3.0."""
+    torso/waist contact, E2 / E4 / E5 at the thesis's 3.0 / 3.0 / 2.0 (mirror-averaged, as it
+    ships), the motors driving their joints at no more than the 10 rad/s no-load speed, and
+    validation 0.016 (4 of 256) at its selected checkpoint, within the bar's 0.05, but 0.082 (21 of
+    256) at its last: 0.066 above, beyond the bar's hold of 0.05, the one miss."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
-    assert card["validation_selected"] == pytest.approx(8 / 256)
-    assert card["validation_last"] == pytest.approx(13 / 256)
-    assert 9.0 < card["driven_peak_speed_radps"] <= card["no_load_speed_radps"] == 10.0
-    assert card["misses"] == ["E4"]
-    assert "0.031 (1,120,000)" in format_scorecards([card])
+    assert card["validation_selected"] == pytest.approx(4 / 256)
+    assert card["validation_last"] == pytest.approx(21 / 256)
+    assert 8.5 < card["driven_peak_speed_radps"] <= card["no_load_speed_radps"] == 10.0
+    assert [card["rubric"][k] for k in ("E2", "E4", "E5")] == [3.0, 3.0, 2.0]
+    assert card["misses"] == ["validation_last"]
+    assert "0.016 (280,000)" in format_scorecards([card])
 
 
 def _backward_copy(tmp_path):
@@ -51,9 +52,9 @@ def _with_validation(run, rate):
 def test_a_fix_on_the_files_clears_the_miss(tmp_path):
     run = _backward_copy(tmp_path)
     _with_validation(run, 0.06)
-    assert scorecard(run)["misses"] == ["validation_selected", "E4"]  # 0.06 is above the backward bar (0.05)
+    assert scorecard(run)["misses"] == ["validation_selected"]  # 0.06 is above the backward bar (0.05)
     _with_validation(run, 0.04)
-    assert scorecard(run)["misses"] == ["E4"]
+    assert scorecard(run)["misses"] == []
 
 
 def test_a_motor_driven_past_its_no_load_speed_is_a_miss(tmp_path):
@@ -104,8 +105,13 @@ def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_pa
 
 
 def test_a_mirror_averaged_controller_is_marked_so(tmp_path):
-    """The cases of a mirror-averaged controller are the average's; its curve is the policy's alone."""
+    """The cases of a mirror-averaged controller are the average's; its curve is the policy's alone
+    (here: the shipped folder as if its run had selected on the policy alone)."""
+    from omegaconf import OmegaConf
     run = _backward_copy(tmp_path)
+    config = OmegaConf.load(run / "config.yaml")
+    config.train.mirror_average = False
+    OmegaConf.save(config, run / "config.yaml")
     assert scorecard(run)["mirror_average"]  # the shipped folder acts mirror-averaged
     assert "(mirror avg)" in format_scorecards([scorecard(run)])
     results = json.loads((run / "results.json").read_text())
@@ -126,20 +132,21 @@ def test_a_run_that_selected_its_checkpoint_mirror_averaged_says_so(tmp_path):
 
 
 def test_a_rubric_mean_below_the_thesiss_outside_the_bar_is_marked_not_missed():
-    """Known answer: the shipped backward controller's E1 (2.0) and E3 (2.89: the head's centre
-    below 0.3 m in T_AB) are below Table 5.2's 2.7 and 3.0, its E6 (3.0) is not below 2.9; E1
-    and E3 are outside issue 17's bar, so they are marked, not misses."""
+    """Known answer: the shipped backward controller's E1 (2.0: contact slows the torso only
+    slightly) is below Table 5.2's 2.7; its E3 and E6 (3.0) are not below 3.0 and 2.9. E1 is
+    outside issue 17's bar, so it is marked, not missed."""
     card = scorecard(ROOT / "controllers" / "backward")
-    assert card["below_thesis"] == ["E1", "E3"]
-    assert card["misses"] == ["E4"]
+    assert card["below_thesis"] == ["E1"]
+    assert "E1" not in card["misses"]
     row = format_scorecards([card]).splitlines()
-    assert any("2.00\u2020" in line and "2.89\u2020" in line for line in row)
+    assert any("2.00\u2020" in line and "3.00\u2020" not in line for line in row if "backward" in line)
 
 
-def test_a_head_kept_high_in_every_case_clears_the_e3_mark(tmp_path):
+def test_a_head_low_in_one_case_marks_e3(tmp_path):
+    """One case with the head's centre below 0.3 m (E3 2) brings the mean to 2.89, below the thesis's 3.0."""
     run = _backward_copy(tmp_path)
     results = json.loads((run / "results.json").read_text())
-    for case in results["cases"].values():
-        case["rubric"]["E3"] = 3
-    (run / "results.json").write_text(json.dumps(results))
     assert "E3" not in scorecard(run)["below_thesis"]
+    results["cases"]["T_AB"]["rubric"]["E3"] = 2
+    (run / "results.json").write_text(json.dumps(results))
+    assert scorecard(run)["below_thesis"] == ["E1", "E3"]

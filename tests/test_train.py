@@ -384,15 +384,21 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
-def test_fast_backward_preset_is_the_forward_learner_on_the_thesis_task(make_cfg):
+def test_fast_backward_preset_is_the_forward_learner_with_mirror_and_caps_on_the_thesis_task(make_cfg):
     """preset=fast direction=backward (controllers/backward): forward's learner (the textbook SAC v2
-    of issue 16 with the hand-written update, 8 falls, 2 x 128, the policy average) and its
-    training budget, and the thesis's code's 4.8 Hz action filter; the reward (no torso-tilt cost),
-    the falls and the rewriting stay the thesis's."""
+    of issue 16, 8 falls, 2 x 128, the policy average) and its training budget, on the autograd
+    loss with CAPS 0.1 / 0.1, half of every minibatch mirrored, the mirror-averaged policy
+    selected, and the thesis's code's 4.8 Hz action filter; the reward (no torso-tilt cost), the
+    falls and the rewriting stay the thesis's."""
     fast, forward, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("preset=fast"), make_cfg("direction=backward")
-    assert fast.agent == forward.agent and fast.train == forward.train
+    assert (fast.agent.loss, fast.agent.caps_temporal, fast.agent.caps_spatial) == ("fused", 0.1, 0.1)
+    assert (fast.train.mirror_fraction, fast.train.mirror_average) == (0.5, True)
+    for key in set(fast.agent) - {"loss", "caps_temporal", "caps_spatial"}:
+        assert fast.agent[key] == forward.agent[key], key
+    for key in set(fast.train) - {"mirror_fraction", "mirror_average"}:
+        assert fast.train[key] == forward.train[key], key
     assert fast.train.time_limit_min == 55 and fast.env.num_envs == 8 and fast.train.updates_per_step == 0.25
-    assert (fast.agent.version, fast.agent.loss, fast.agent.buffer_size) == ("v2", "manual", 1_000_000)
+    assert (fast.agent.version, fast.agent.buffer_size) == ("v2", 1_000_000)
     assert thesis.agent.version == "v1" and thesis.agent.buffer_size == 20000
     for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
         assert fast.agent[key] == thesis.agent[key], key

@@ -3,23 +3,23 @@
 # see conf/config.yaml): what trained controllers/backward on the corrected simulation. Against
 # Table 1 it changes the learner to the textbook SAC of env=gym (issue 16): SAC v2 (target Q-nets,
 # no state-value network), lr 3e-4 for the actor and 1e-3 for the critics, a replay buffer of 10^6
-# transitions instead of 20,000 (Table 1's small buffer is section 4.1.1's choice), and the
-# hand-written update (agent.loss=manual, the fused loss's gradients without autograd), on 2 x 128
+# transitions instead of 20,000 (Table 1's small buffer is section 4.1.1's choice), on 2 x 128
 # networks; eight falls stepped together at preset/fast.yaml's one update per four steps, and a
-# Polyak average of the actor is what is validated and shipped. That is the forward preset's
-# learner without its torso-tilt cost. Measured over three seeds against the fused loss with four
-# falls and 2 x 256 networks: 0.06 / 0.02 / 0.05 against 0.13 / 0.19 / 0.20 on the 256 uniform
-# validation falls after 55 minutes, 0 of 9 test-case head hits in every seed (docs/experiments.md,
-# "Backward: the forward preset's learner"). It filters the actions at the thesis's code's 4.8 Hz
-# (the text's 30 Hz is env/fall.yaml's default): over three seeds 0.027 / 0.031 / 0.027 on the
-# validation falls against 30 Hz's 0.062 / 0.023 / 0.051, judged E4 2.1 / 1.8 / 2.4 against
-# 1.7 / 1.3 / 2.0 (docs/experiments.md, "Backward: the 4.8 Hz filter, three seeds").
-# Slower (3 Hz) it shook more on seed 2 (3.01 s against 1.80 s judged over the nine cases, E4 2.0 against 2.4).
-# Trained again after the reproducibility fix (ff2a4c2), seeds 0 / 1 / 2: 0.031 / 0.105 / 0.039 of the
-# validation falls, 0 of 9 head hits each, E4 2.3 / 1.6 / 1.8; seed 0 is controllers/backward
-# (docs/experiments.md, "Backward retrained after the reproducibility fix").
+# Polyak average of the actor is what is validated and shipped (docs/experiments.md, "Backward: the
+# forward preset's learner"). It filters the actions at the thesis's code's 4.8 Hz (the text's 30 Hz
+# is env/fall.yaml's default; docs/experiments.md, "Backward: the 4.8 Hz filter, three seeds").
+# Three things not in the thesis were added on 2026-12-20 (docs/experiments.md, "Backward: CAPS at
+# 0.1 / 0.1"): half of every minibatch is mirrored through the pilot's sagittal plane, the policy
+# averaged with its mirror image is what is validated, selected and shipped, and CAPS smoothness
+# (Mysore et al. 2021) at 0.1 / 0.1 charges changes of the mean action. CAPS needs the autograd loss
+# (agent.loss=fused: the same update as agent.loss=manual to float rounding, fewer steps per minute).
+# Without CAPS the ankles swing end to end through the fall (E4 1.4-1.7 per seed, the policy alone);
+# at 0.3 / 0.3 the shaking stops but the head's centre comes down to about 0.27 m (E3 2.0-2.2);
+# at 0.1 / 0.1 seeds 0 and 2 read E4 3.0 and E3 3.0. Seed 0 is controllers/backward.
 agent:
-  loss: manual            # the fused SAC objectives with hand-written gradients (safefall/learning/manual_sac.py)
+  loss: fused             # the SAC objectives through autograd (safefall/learning/fused_sac.py); CAPS needs it (agent.loss=manual: no CAPS)
+  caps_temporal: 0.1      # not in the thesis: CAPS temporal smoothness of the mean action (Mysore et al. 2021)
+  caps_spatial: 0.1       # not in the thesis: CAPS spatial smoothness
   version: v2             # Haarnoja et al. 2018b: twin target Q-nets, no V (Table 1's v1: agent.version=v1)
   lr: 3.0e-4              # actor (Table 1: 1e-4 for every network)
   critic_lr: 1.0e-3       # Q-nets
@@ -27,7 +27,9 @@ agent:
   hidden_units: 128       # 2 x 128 with the policy average against 2 x 256 without, seed 0: 0.06 against 0.09 on 512 unseen falls
   policy_average_tau: 5.0e-05  # validate and ship a Polyak average of the actor (time constant 20,000 updates)
 train:
-  time_limit_min: 55      # about 975,000 steps on this machine, two runs side by side
+  time_limit_min: 55      # about 790,000 steps on this machine, two runs side by side
+  mirror_fraction: 0.5    # not in the thesis: half of every minibatch mirrored through the sagittal plane
+  mirror_average: true    # not in the thesis: validate, select and ship the mirror-averaged policy
 env:
   num_envs: 8             # falls stepped together (preset/fast.yaml: 4)
   lowpass_cutoff_hz: 4.8  # the action filter of the thesis's code (its text, section 4.1.2: 30 Hz)
