@@ -68,6 +68,20 @@ def test_a_motor_driven_past_its_no_load_speed_is_a_miss(tmp_path):
     assert "driven_peak_speed_radps" in scorecard(run)["misses"]
 
 
+def test_a_shipped_folder_reads_its_training_time_from_its_curve(tmp_path):
+    """Known answer: a shipped folder's results.json (task=evaluate) holds no training record, so
+    steps and minutes come from curve.json's last validation, made as the run stops (790,400 steps,
+    55 min for controllers/backward), within the bar's 60 minutes; a run past 60 minutes misses."""
+    card = scorecard(ROOT / "controllers" / "backward")
+    assert card["steps"] == 790_400 and 54 < card["wall_clock_min"] <= 60
+    assert "wall_clock_min" not in card["misses"]
+    run = _backward_copy(tmp_path)
+    curve = json.loads((run / "curve.json").read_text())
+    curve["curve"][-1]["wall_clock_s"] = 61 * 60
+    (run / "curve.json").write_text(json.dumps(curve))
+    assert "wall_clock_min" in scorecard(run)["misses"]
+
+
 def test_a_folder_without_results_is_refused_naming_what_writes_them(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path)])

@@ -46,7 +46,8 @@ BAR_RUBRIC = ("E2", "E4", "E5")
 #: Issue "Controllers v2"'s bar per direction: at most this many of the nine cases with a head hit,
 #: every head impact below 3.5 m/s, no case above the baseline's torso/waist force, a validation
 #: head-hit rate at most this (on 4.1.2's uniform falls), the rubric means of BAR_RUBRIC at least
-#: the thesis's, at most 2 deg past a range end, the last checkpoint within 0.05 of the selected one.
+#: the thesis's, at most 2 deg past a range end, the last checkpoint within 0.05 of the selected one,
+#: and at most 60 minutes of training (WALL_CLOCK_BAR_MIN).
 BARS: dict[str, dict[str, float]] = {
     d: {**counts, **{e: THESIS_RUBRIC[d][e] for e in BAR_RUBRIC}}
     for d, counts in {"forward": {"head_hits": 1, "validation": 0.10},
@@ -55,6 +56,8 @@ BARS: dict[str, dict[str, float]] = {
 HEAD_VELOCITY_BAR_MPS = 3.5
 OVERSHOOT_BAR_DEG = 2.0
 HOLD_BAR = 0.05
+#: "At most 60 minutes of wall-clock per controller on this 2-core machine" (issue "Controllers v2").
+WALL_CLOCK_BAR_MIN = 60.0
 #: "Peak actuated joint speed within the motor envelope": while a motor does positive work on its
 #: joint, the joint may not be faster than the motor's no-load speed (the run's
 #: ``env.motor.no_load_speed_radps``, 10 rad/s by default) by more than this fraction. Evaluation
@@ -126,6 +129,9 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
         points = curve.get("curve") or []
         if points:
             card["validation_last"] = points[-1]["validation_head_hit_rate"]
+            if not train:  # a shipped folder re-evaluated by task=evaluate: the run validates once more as it stops
+                card["steps"] = points[-1].get("env_steps")
+                card["wall_clock_min"] = (points[-1].get("wall_clock_s") or 0) / 60 or None
         sel = curve.get("selected") or train.get("selected") or {}
         card["validation_selected"], card["selected_steps"] = sel.get("validation_head_hit_rate"), sel.get("env_steps")
     card["misses"] = misses(card)
@@ -170,6 +176,8 @@ def misses(card: dict[str, Any]) -> list[str]:
     driven = card.get("driven_peak_speed_radps")
     if driven is not None and driven > card["no_load_speed_radps"] * (1.0 + DRIVEN_SPEED_TOLERANCE):
         out.append("driven_peak_speed_radps")
+    if card.get("wall_clock_min") is not None and card["wall_clock_min"] > WALL_CLOCK_BAR_MIN:
+        out.append("wall_clock_min")
     return out
 
 
@@ -205,7 +213,7 @@ def format_scorecards(cards: list[dict[str, Any]], markdown: bool = False) -> st
             f(c["max_overshoot_deg"], "{:.1f}") + star("max_overshoot_deg"),
             f"{f(c['peak_joint_speed_radps'], '{:.1f}')} ({f(c['baseline_peak_joint_speed_radps'], '{:.1f}')})",
             f(c.get("driven_peak_speed_radps"), "{:.1f}") + star("driven_peak_speed_radps"),
-            f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}"),
+            f(c["steps"], "{:,}"), f(c["wall_clock_min"], "{:.0f}") + star("wall_clock_min"),
         ])
     foot = ("* misses issue 17's bar (safefall.reporting.scorecard.BARS; an `any` run is held to it per direction, on that direction's nine cases); validation rates are on each run's "
             "own validation falls (4.1.2's uniform ones unless the run mixed its falls); \u2020 below the thesis's own mean "
