@@ -4,6 +4,7 @@ import json
 import shutil
 
 import pytest
+from omegaconf import OmegaConf
 
 from safefall.reporting.scorecard import format_scorecards, main, scorecard
 
@@ -31,6 +32,13 @@ def _backward_copy(tmp_path):
     run = tmp_path / "run"
     shutil.copytree(ROOT / "controllers" / "backward", run, ignore=shutil.ignore_patterns("*.pt", "generalise_*", "seeds"))
     return run
+
+
+def _with_train_mirror_average(run, value: bool) -> None:
+    """The copied run's config.yaml with train.mirror_average set (whether its validations were averaged)."""
+    config = OmegaConf.load(run / "config.yaml")
+    OmegaConf.update(config, "train.mirror_average", value, force_add=True)
+    OmegaConf.save(config, run / "config.yaml")
 
 
 def test_a_collapse_after_selection_is_a_miss(tmp_path):
@@ -121,11 +129,8 @@ def test_an_any_direction_run_is_held_to_each_directions_bar_on_its_cases(tmp_pa
 def test_a_mirror_averaged_controller_is_marked_so(tmp_path):
     """The cases of a mirror-averaged controller are the average's; its curve is the policy's alone
     (here: the shipped folder as if its run had selected on the policy alone)."""
-    from omegaconf import OmegaConf
     run = _backward_copy(tmp_path)
-    config = OmegaConf.load(run / "config.yaml")
-    config.train.mirror_average = False
-    OmegaConf.save(config, run / "config.yaml")
+    _with_train_mirror_average(run, False)
     assert scorecard(run)["mirror_average"]  # the shipped folder acts mirror-averaged
     assert "(mirror avg)" in format_scorecards([scorecard(run)])
     results = json.loads((run / "results.json").read_text())
@@ -136,11 +141,8 @@ def test_a_mirror_averaged_controller_is_marked_so(tmp_path):
 
 def test_a_run_that_selected_its_checkpoint_mirror_averaged_says_so(tmp_path):
     """train.mirror_average: the validation rates of curve.json are the average's too."""
-    from omegaconf import OmegaConf
     run = _backward_copy(tmp_path)
-    config = OmegaConf.load(run / "config.yaml")
-    OmegaConf.update(config, "train.mirror_average", True, force_add=True)
-    OmegaConf.save(config, run / "config.yaml")
+    _with_train_mirror_average(run, True)
     text = format_scorecards([scorecard(run)])
     assert "(mirror avg throughout)" in text and "the validation rates by the policy alone" not in text
 

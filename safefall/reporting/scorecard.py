@@ -121,19 +121,17 @@ def scorecard(folder: str | Path) -> dict[str, Any]:
     card["selected_mirror_average"] = bool(config.is_file() and load_run_config(config).train.get("mirror_average"))
     card["rest_hold"] = bool(r.get("rest_hold", False))  # the cases ran with the motors holding still after rest
     train = r.get("train") or {}
-    if train:
-        card["steps"], card["wall_clock_min"] = train.get("steps"), (train.get("wall_clock_s") or 0) / 60 or None
     curve_path = folder / "curve.json"
-    if curve_path.is_file():
-        curve = json.loads(curve_path.read_text())
-        points = curve.get("curve") or []
-        if points:
-            card["validation_last"] = points[-1]["validation_head_hit_rate"]
-            if not train:  # a shipped folder re-evaluated by task=evaluate: the run validates once more as it stops
-                card["steps"] = points[-1].get("env_steps")
-                card["wall_clock_min"] = (points[-1].get("wall_clock_s") or 0) / 60 or None
+    curve = json.loads(curve_path.read_text()) if curve_path.is_file() else {}
+    last = (curve.get("curve") or [{}])[-1]
+    if curve:
+        card["validation_last"] = last.get("validation_head_hit_rate")
         sel = curve.get("selected") or train.get("selected") or {}
         card["validation_selected"], card["selected_steps"] = sel.get("validation_head_hit_rate"), sel.get("env_steps")
+    # the training record; a shipped folder re-evaluated by task=evaluate has none, and then the
+    # curve's last validation, which the run makes as it stops, gives its steps and minutes
+    steps, seconds = (train.get("steps"), train.get("wall_clock_s")) if train else (last.get("env_steps"), last.get("wall_clock_s"))
+    card["steps"], card["wall_clock_min"] = steps, (seconds or 0) / 60 or None
     card["misses"] = misses(card)
     card["below_thesis"] = below_thesis(card)
     if r["direction"] == "any":
