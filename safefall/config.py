@@ -126,6 +126,8 @@ class AgentConfig:
     caps_temporal: float = 0.0  # not in the thesis: CAPS temporal smoothness weight, lambda_T ||mu(s) - mu(s')|| in the actor loss (Mysore et al. 2021; agent.loss=fused); 0 = off
     caps_spatial: float = 0.0  # not in the thesis: CAPS spatial smoothness weight, lambda_S ||mu(s) - mu(s + noise)|| (agent.loss=fused); 0 = off
     caps_sigma: float = 0.02  # CAPS spatial noise std, a fraction of each input's max |value| (Appendix A's 2 %)
+    lr_decay_steps: int = 0  # not in the thesis: the actor's and critics' learning rates fall linearly over this many environment steps to agent.lr_decay_to of agent.lr / agent.critic_lr, then stay (0 = constant rates, Table 1)
+    lr_decay_to: float = 0.1  # the learning rates' share left at agent.lr_decay_steps
 
 
 @dataclass
@@ -301,8 +303,11 @@ def validate(cfg: Any) -> None:
     positive("agent.n_step", a.n_step)
     if not 0 <= a.policy_average_tau <= 1:
         raise ConfigError(f"agent.policy_average_tau={a.policy_average_tau!r} must be in [0, 1] (0 = off)")
-    for key in ("caps_temporal", "caps_spatial", "caps_sigma"):
+    for key in ("caps_temporal", "caps_spatial", "caps_sigma", "lr_decay_steps"):
         positive(f"agent.{key}", a[key], strict=False)
+    if not 0 < a.lr_decay_to <= 1:
+        raise ConfigError(f"agent.lr_decay_to={a.lr_decay_to!r} must be in (0, 1] (the learning rates' share left "
+                          "at agent.lr_decay_steps)")
     if (a.caps_temporal > 0 or a.caps_spatial > 0) and a.loss != "fused":
         raise ConfigError(f"agent.caps_temporal / agent.caps_spatial need agent.loss=fused (got agent.loss={a.loss!r}): "
                           "TorchRL's SACLoss and the manual loss have no smoothness term")

@@ -276,6 +276,33 @@ def make_optimizer(loss: SACLoss, cfg: Any) -> torch.optim.Optimizer:
                             betas=(float(cfg.get("adam_beta1", 0.9)), 0.999), fused=True)
 
 
+class LearningRateDecay:
+    """Not in the thesis (``agent.lr_decay_steps``, 0 = off): the actor's and the critics' learning
+    rates fall linearly with environment steps, from ``agent.lr`` / ``agent.critic_lr`` to
+    ``agent.lr_decay_to`` of them at ``lr_decay_steps``, and stay there; alpha's rate is kept.
+
+    Why: the backward learners reach their best validation rate by 240,000-400,000 steps and then
+    drift back up (docs/experiments.md, "Backward: CAPS at 0.1 / 0.1"), so the last checkpoint misses
+    issue 17's "learning that holds". A rate that shrinks as training goes on lets the later updates
+    refine the policy rather than move it. Steps, not wall-clock, set the schedule, so a seed trains
+    the same on one machine whatever else runs beside it."""
+
+    def __init__(self, optimizer: torch.optim.Optimizer, steps: int, final: float):
+        self.steps, self.final = int(steps), float(final)
+        self._groups = optimizer.param_groups[:2]  # actor, critics (make_optimizer's order)
+        self._base = [float(g["lr"]) for g in self._groups]  # the config's, before any checkpoint is restored
+
+    def factor(self, frames: int) -> float:
+        """The share of the configured rates in force after ``frames`` environment steps."""
+        if self.steps <= 0:
+            return 1.0
+        return max(self.final, 1.0 - (1.0 - self.final) * frames / self.steps)
+
+    def apply(self, frames: int) -> None:
+        for group, base in zip(self._groups, self._base):
+            group["lr"] = base * self.factor(frames)
+
+
 def _actor_parameters(loss) -> list[torch.nn.Parameter]:
     """The policy's trainable parameters inside either loss module."""
     if hasattr(loss, "actor_net"):  # the fused loss

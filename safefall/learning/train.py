@@ -28,8 +28,8 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt, provenance
 from safefall.checkpoint import write_json_atomic
-from safefall.learning.agent import (UPDATE_ORDERS, PolicyAverage, loss_phases, make_loss_module, make_optimizer,
-                                    make_sac_agent)
+from safefall.learning.agent import (UPDATE_ORDERS, LearningRateDecay, PolicyAverage, loss_phases, make_loss_module,
+                                    make_optimizer, make_sac_agent)
 from safefall.config import fall_sampler
 from safefall.reporting.evaluate import evaluate, format_table, policy_controller
 from safefall.reporting.plots import learning_curve_figure, save as save_figure
@@ -73,6 +73,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy,
                                             input_scale)
     optimizer = make_optimizer(loss, cfg.agent)
+    lr_decay = LearningRateDecay(optimizer, int(cfg.agent.get("lr_decay_steps", 0)), float(cfg.agent.get("lr_decay_to", 0.1)))
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     rewrite, n_step = fall and bool(cfg.agent.rewrite), int(cfg.agent.get("n_step", 1))
 
@@ -155,6 +156,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if state["frames"] >= cfg.train.init_random_steps and len(buffer) >= cfg.agent.batch_size:
             update_debt += frames * float(cfg.train.updates_per_step)
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
+            lr_decay.apply(state["frames"])
             for _ in range(n_updates):
                 out = update(sampler.sample().to(device))
                 average.update()
@@ -171,6 +173,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             metrics = _summary(sums, n_logged, window, state,
                                env_sps=(state["frames"] - frames_log) / max(now - t_log, 1e-9),
                                ups=(state["updates"] - updates_log) / max(now - t_log, 1e-9))
+            if lr_decay.steps > 0:
+                metrics["train/lr_factor"] = lr_decay.factor(state["frames"])
             logger.log(metrics, step=state["frames"])
             progress.write(_one_line(metrics, state))
             sums, n_logged, last_log = {}, 0, state["frames"]
