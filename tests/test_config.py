@@ -96,3 +96,10 @@ def test_mirror_augmentation_on_a_sideways_direction_is_refused_naming_the_valid
     with pytest.raises(ConfigError, match=r"left fall into a right one.*\['forward', 'backward', 'any'\]"):
         validate(make_cfg("direction=left", "train.mirror_fraction=0.5"))
     validate(make_cfg("direction=any", "train.mirror_fraction=0.5"))
+
+
+@pytest.mark.parametrize("override, named", [("agent.lr_decay_steps=-1", "agent.lr_decay_steps"),
+                                             ("agent.lr_decay_to=0", r"agent\.lr_decay_to=0.*\(0, 1\]")])
+def test_a_learning_rate_decay_outside_its_range_is_refused(make_cfg, override, named):
+    with pytest.raises(ConfigError, match=named):
+        validate(make_cfg(override))

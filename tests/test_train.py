@@ -221,6 +221,22 @@ def test_the_sequential_update_order_steps_every_network_once_per_update(make_cf
     assert steps == {float(results["train"]["updates"])} and results["train"]["updates"] > 0
 
 
+def test_the_learning_rates_decay_with_environment_steps_and_resume_from_the_configured_ones(make_cfg, tmp_path):
+    """agent.lr_decay_steps=200: at 150 steps the actor and critics train at 1 - 0.9 * 150/200 of
+    their configured rates (the last update's), alpha at its own; resumed past 200, at 0.1 of them."""
+    run = tmp_path / "run"
+    run.mkdir()
+    args = ("agent.lr=1e-3", "agent.critic_lr=2e-3", "agent.lr_decay_steps=200", "agent.lr_decay_to=0.1",
+            "train.checkpoint_every_steps=30", "train.evaluate_at_end=false")
+    train(make_cfg(*small(tmp_path, *args, "train.steps=150")), run)
+    groups = load(run / "checkpoints" / "last.pt")["optimizer"]["param_groups"]
+    factor = 1 - 0.9 * 150 / 200
+    assert [g["lr"] for g in groups] == pytest.approx([1e-3 * factor, 2e-3 * factor, 3e-4])
+    train(make_cfg(*small(tmp_path, *args, "train.steps=300", "resume=true")), run)
+    groups = load(run / "checkpoints" / "last.pt")["optimizer"]["param_groups"]
+    assert [g["lr"] for g in groups] == pytest.approx([1e-4, 2e-4, 3e-4])
+
+
 @pytest.mark.parametrize("rewrite", ["true", "false"])
 def test_n_step_returns_reach_the_replay_buffer_with_and_without_rewriting(make_cfg, tmp_path, keep_built, rewrite):
     """agent.n_step=3: every stored transition looks 3 steps ahead (fewer at an episode's end)."""

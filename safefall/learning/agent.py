@@ -289,8 +289,8 @@ class LearningRateDecay:
 
     def __init__(self, optimizer: torch.optim.Optimizer, steps: int, final: float):
         self.steps, self.final = int(steps), float(final)
-        self._groups = optimizer.param_groups[:2]  # actor, critics (make_optimizer's order)
-        self._base = [float(g["lr"]) for g in self._groups]  # the config's, before any checkpoint is restored
+        self._optimizer = optimizer  # its param_groups are new dicts after a checkpoint's load_state_dict
+        self._base = [float(g["lr"]) for g in optimizer.param_groups[:2]]  # actor, critics: the config's, before a restore
 
     def factor(self, frames: int) -> float:
         """The share of the configured rates in force after ``frames`` environment steps."""
@@ -299,7 +299,7 @@ class LearningRateDecay:
         return max(self.final, 1.0 - (1.0 - self.final) * frames / self.steps)
 
     def apply(self, frames: int) -> None:
-        for group, base in zip(self._groups, self._base):
+        for group, base in zip(self._optimizer.param_groups, self._base):
             group["lr"] = base * self.factor(frames)
 
 
