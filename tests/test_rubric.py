@@ -140,6 +140,17 @@ def test_a_joint_that_moves_to_its_range_end_scores_e5_two():
     assert m["E5"] == 2 and m["metrics"]["e5_near_limit_share"] > 0.5
 
 
+def test_the_near_limit_share_is_placed_on_the_joint_that_holds_its_end():
+    """Known answer: the right knee straightened to its end by 0.5 s and held there, the other
+    joints moving as the gradual fall's, far from their ends: the whole share is the knee's."""
+    s = gradual_fall()
+    s["actuator_pos"][:, KNEE] = _ramp(-20.0, np.degrees(RANGES[KNEE, 1]), 0.0, 0.5)
+    m = score(s)["metrics"]
+    by_joint = m["e5_near_limit_share_by_joint"]
+    assert by_joint["knee_right"] == pytest.approx(m["e5_near_limit_share"]) and by_joint["knee_right"] > 0.5
+    assert sum(v for k, v in by_joint.items() if k != "knee_right") == 0.0
+
+
 @pytest.mark.parametrize("speed,expected", [(10.0, 2), (20.0, 1)])
 def test_fast_and_very_fast_movements(speed, expected):
     s = gradual_fall()

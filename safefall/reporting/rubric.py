@@ -42,7 +42,9 @@ reader can see, and change, what "close to the ground" or "jitter" means.
     the order of the knee's peak speed in the swing of maximal sprinting, Kivi et al. 2002,
     Med. Sci. Sports Exerc. 34:662-666), a speed no deliberate fall reaches.
   Forcing or very fast: 1; no forcing, near-limit share at most ``e5_near_share`` and gradual: 3;
-  otherwise 2 (Table 4.2). The peak speed includes what impacts do to the joints, as an observer
+  otherwise 2 (Table 4.2). Beside it (not scored), ``e5_near_limit_share_by_joint``: each actuated
+  joint's own share, which says which joint holds an end (the shipped forward controller's: both
+  ankles, docs/experiments.md, "Forward: where E5's 2.0 comes from"). The peak speed includes what impacts do to the joints, as an observer
   would see it. Beside it (not scored), ``e5_driven_peak_speed_radps``: the peak speed at which a
   motor did positive work on its joint (torque and speed of one sign), what the motors themselves
   reach; issue 17's bar holds it to the motor envelope's no-load speed
@@ -246,7 +248,11 @@ def score_case(series: dict[str, np.ndarray], case: dict[str, Any], first_contac
     metrics.update(e4_jitter_share_during=during, e4_jitter_share_after=after, rest_s=float(t[min(rest, len(t) - 1)]))
     e4 = 3 if during <= cfg.e4_share and after <= cfg.e4_share else 2 if during <= cfg.e4_share else 1
 
-    near = near_limit_share(q, joint_ranges, np.radians(cfg.e5_near_limit_deg))
+    margin = np.radians(cfg.e5_near_limit_deg)
+    near = near_limit_share(q, joint_ranges, margin)
+    # which joint holds a range end (not scored): each actuated joint's own near-limit share
+    metrics["e5_near_limit_share_by_joint"] = {name: near_limit_share(q[:, [j]], joint_ranges[[j]], margin)
+                                              for j, name in enumerate(ACTUATED_JOINTS[:q.shape[1]])}
     overshoot = max_overshoot_deg(q, joint_ranges)
     peak = float(np.abs(series["actuator_vel"]).max())
     metrics.update(e5_near_limit_share=near, e5_max_overshoot_deg=overshoot, e5_peak_speed_radps=peak)
