@@ -73,7 +73,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     loss, target_update = make_loss_module(actor, qvalue, value, cfg.agent, int(action_spec.shape[-1]), min_entropy,
                                             input_scale)
     optimizer = make_optimizer(loss, cfg.agent)
-    lr_decay = LearningRateDecay(optimizer, int(cfg.agent.get("lr_decay_steps", 0)), float(cfg.agent.get("lr_decay_to", 0.1)))
+    lr_decay = LearningRateDecay(optimizer, int(cfg.agent.lr_decay_steps), float(cfg.agent.lr_decay_to))
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     rewrite, n_step = fall and bool(cfg.agent.rewrite), int(cfg.agent.get("n_step", 1))
 

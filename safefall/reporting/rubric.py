@@ -44,8 +44,8 @@ reader can see, and change, what "close to the ground" or "jitter" means.
   Forcing or very fast: 1; no forcing, near-limit share at most ``e5_near_share`` and gradual: 3;
   otherwise 2 (Table 4.2). Beside it (not scored), ``e5_near_limit_share_by_joint``: each actuated
   joint's own share, which says which joint holds an end (the shipped forward controller's: both
-  ankles, docs/experiments.md, "Forward: where E5's 2.0 comes from"). The peak speed includes what impacts do to the joints, as an observer
-  would see it. Beside it (not scored), ``e5_driven_peak_speed_radps``: the peak speed at which a
+  ankles, docs/experiments.md, "Forward: where E5's 2.0 comes from"). The peak speed includes what
+  impacts do to the joints, as an observer would see it. Beside it (not scored), ``e5_driven_peak_speed_radps``: the peak speed at which a
   motor did positive work on its joint (torque and speed of one sign), what the motors themselves
   reach; issue 17's bar holds it to the motor envelope's no-load speed
   (``safefall.reporting.scorecard``), where the peak speed itself may be the impact's.
