@@ -300,6 +300,9 @@ class LearningRateDecay:
         return max(self.final, 1.0 - (1.0 - self.final) * frames / self.steps)
 
     def apply(self, frames: int) -> None:
+        """Set the rates for ``frames`` steps; off (``steps`` 0), the optimiser's rates are left alone."""
+        if self.steps <= 0:
+            return
         for group, base in zip(self._optimizer.param_groups, self._base):
             group["lr"] = base * self.factor(frames)
 
