@@ -15,16 +15,16 @@ def test_the_shipped_backward_controller_scores_as_its_files_say():
     """Known answer (controllers/backward/results.json and curve.json): 0 of 9 head hits, no
     torso/waist contact, E2 / E4 / E5 at the thesis's 3.0 / 3.0 / 2.0 (mirror-averaged, as it
     ships), the motors driving their joints at no more than the 10 rad/s no-load speed, and
-    validation 0.016 (4 of 256) at its selected checkpoint, within the bar's 0.05, but 0.082 (21 of
-    256) at its last: 0.066 above, beyond the bar's hold of 0.05, the one miss."""
+    validation 0.008 (2 of 256) at its selected checkpoint and 0.020 (5 of 256) at its last, within
+    the bar's 0.05 and its hold of 0.05: no miss."""
     card = scorecard(ROOT / "controllers" / "backward")
     assert (card["head_hits"], card["cases"], card["torso_waist_above_baseline"]) == (0, 9, 0)
-    assert card["validation_selected"] == pytest.approx(4 / 256)
-    assert card["validation_last"] == pytest.approx(21 / 256)
+    assert card["validation_selected"] == pytest.approx(2 / 256)
+    assert card["validation_last"] == pytest.approx(5 / 256)
     assert 8.5 < card["driven_peak_speed_radps"] <= card["no_load_speed_radps"] == 10.0
     assert [card["rubric"][k] for k in ("E2", "E4", "E5")] == [3.0, 3.0, 2.0]
-    assert card["misses"] == ["validation_last"]
-    assert "0.016 (280,000)" in format_scorecards([card])
+    assert card["misses"] == []
+    assert "0.008 (480,000)" in format_scorecards([card])
 
 
 def _backward_copy(tmp_path):
@@ -78,10 +78,10 @@ def test_a_motor_driven_past_its_no_load_speed_is_a_miss(tmp_path):
 
 def test_a_shipped_folder_reads_its_training_time_from_its_curve(tmp_path):
     """Known answer: a shipped folder's results.json (task=evaluate) holds no training record, so
-    steps and minutes come from curve.json's last validation, made as the run stops (790,400 steps,
-    55 min for controllers/backward), within the bar's 60 minutes; a run past 60 minutes misses."""
+    steps and minutes come from curve.json's last validation, made as the run stops (681,600 steps,
+    56 min for controllers/backward), within the bar's 60 minutes; a run past 60 minutes misses."""
     card = scorecard(ROOT / "controllers" / "backward")
-    assert card["steps"] == 790_400 and 54 < card["wall_clock_min"] <= 60
+    assert card["steps"] == 681_600 and 54 < card["wall_clock_min"] <= 60
     assert "wall_clock_min" not in card["misses"]
     run = _backward_copy(tmp_path)
     curve = json.loads((run / "curve.json").read_text())

@@ -400,16 +400,18 @@ def test_thesis_preset_sets_the_thesis_step_counts(make_cfg):
     assert make_cfg("direction=backward").direction.min_entropy == -0.5
 
 
-def test_fast_backward_preset_is_the_forward_learner_with_mirror_and_caps_on_the_thesis_task(make_cfg):
+def test_fast_backward_preset_is_the_forward_learner_with_mirror_caps_and_decay_on_the_thesis_task(make_cfg):
     """preset=fast direction=backward (controllers/backward): forward's learner (the textbook SAC v2
     of issue 16, 8 falls, 2 x 128, the policy average) and its training budget, on the autograd
-    loss with CAPS 0.1 / 0.1, half of every minibatch mirrored, the mirror-averaged policy
-    selected, and the thesis's code's 4.8 Hz action filter; the reward (no torso-tilt cost), the
-    falls and the rewriting stay the thesis's."""
+    loss with CAPS 0.05 / 0.05, the actor's and critics' rates decayed to a tenth over 300,000
+    steps, half of every minibatch mirrored, the mirror-averaged policy selected, and the thesis's
+    code's 4.8 Hz action filter; the reward (no torso-tilt cost), the falls and the rewriting stay
+    the thesis's."""
     fast, forward, thesis = make_cfg("preset=fast", "direction=backward"), make_cfg("preset=fast"), make_cfg("direction=backward")
-    assert (fast.agent.loss, fast.agent.caps_temporal, fast.agent.caps_spatial) == ("fused", 0.1, 0.1)
+    assert (fast.agent.loss, fast.agent.caps_temporal, fast.agent.caps_spatial) == ("fused", 0.05, 0.05)
+    assert (fast.agent.lr_decay_steps, fast.agent.lr_decay_to) == (300_000, 0.1) and forward.agent.lr_decay_steps == 0
     assert (fast.train.mirror_fraction, fast.train.mirror_average) == (0.5, True)
-    for key in set(fast.agent) - {"loss", "caps_temporal", "caps_spatial"}:
+    for key in set(fast.agent) - {"loss", "caps_temporal", "caps_spatial", "lr_decay_steps"}:
         assert fast.agent[key] == forward.agent[key], key
     for key in set(fast.train) - {"mirror_fraction", "mirror_average"}:
         assert fast.train[key] == forward.train[key], key

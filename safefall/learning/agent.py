@@ -284,9 +284,11 @@ class LearningRateDecay:
     Why: the backward learners reach their best validation rate by 240,000-400,000 steps and then
     drift back up (docs/experiments.md, "Backward: CAPS at 0.1 / 0.1"), so the last checkpoint misses
     issue 17's "learning that holds". A rate that shrinks as training goes on should let the later
-    updates refine the policy rather than move it; decayed over 800,000 steps it did not stop the
-    drift (docs/experiments.md, "Backward: decaying the learning rates"). Steps, not wall-clock, set
-    the schedule, so a seed trains the same on one machine whatever else runs beside it."""
+    updates refine the policy rather than move it. Decayed over 800,000 steps it did not stop the
+    drift (docs/experiments.md, "Backward: decaying the learning rates"); over 300,000 steps, with
+    CAPS 0.05, every backward seed ended within 0.016 of its best (the backward preset; "Backward:
+    CAPS 0.05 with the rates decayed over 300,000 steps"). Steps, not wall-clock, set the schedule,
+    so a seed trains the same on one machine whatever else runs beside it."""
 
     def __init__(self, optimizer: torch.optim.Optimizer, steps: int, final: float):
         self.steps, self.final = int(steps), float(final)
