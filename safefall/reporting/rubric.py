@@ -45,10 +45,11 @@ reader can see, and change, what "close to the ground" or "jitter" means.
   otherwise 2 (Table 4.2). Beside it (not scored), ``e5_near_limit_share_by_joint``: each actuated
   joint's own share, which says which joint holds an end (the shipped forward controller's: both
   ankles, docs/experiments.md, "Forward: where E5's 2.0 comes from"). The peak speed includes what
-  impacts do to the joints, as an observer would see it. Beside it (not scored), ``e5_driven_peak_speed_radps``: the peak speed at which a
-  motor did positive work on its joint (torque and speed of one sign), what the motors themselves
-  reach; issue 17's bar holds it to the motor envelope's no-load speed
-  (``safefall.reporting.scorecard``), where the peak speed itself may be the impact's.
+  impacts do to the joints, as an observer would see it. Also beside it (not scored),
+  ``e5_driven_peak_speed_radps``: the peak speed at which a motor did positive work on its joint
+  (torque and speed of one sign), what the motors themselves reach; issue 17's bar holds it to the
+  motor envelope's no-load speed (``safefall.reporting.scorecard``), where the peak speed itself
+  may be the impact's.
 * **E6 Dependence on the upper body.** The case is run again with the arms at the sides (the
   T_AS pose). Head hit in the case itself: 1 (not saved); safe only with its own arm pose: 2
   (saved by the upper body); safe with the arms at the sides too: 3 (does not rely on it).
