@@ -106,7 +106,11 @@ def test_a_named_direction_tests_a_policy_off_the_falls_it_was_trained_on(make_c
 @pytest.mark.parametrize("direction", ["forward", "backward"])
 def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
     """controllers/<direction>/results.json is what `task=evaluate` gives on a clean checkout, case
-    by case (impacts, head injury, rubric): python -m pytest -m slow."""
+    by case (impacts, head injury, rubric): python -m pytest -m slow. Exact on the machine that
+    wrote the file; on another CPU the policy's float rounding differs in the 7th digit (measured:
+    backward's HIC15 51.909516 against 51.909522), so numbers are held to 1e-5 relative and the
+    2-decimal time series to one step of their rounding, while every hit, rubric score and string
+    must be equal."""
     import json
 
     from conftest import ROOT
@@ -116,8 +120,24 @@ def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
     saved = json.loads((folder / "results.json").read_text())
     again = json.loads(json.dumps(results))
     for part in ("cases", "summary"):
-        assert again[part] == saved[part], part
-    assert again["baseline"]["cases"] == saved["baseline"]["cases"]
+        _assert_same_result(again[part], saved[part], part)
+    _assert_same_result(again["baseline"]["cases"], saved["baseline"]["cases"], "baseline")
+
+
+def _assert_same_result(got, saved, path: str) -> None:
+    """Equal structure, equal booleans / integers / strings, floats within rounding."""
+    if isinstance(saved, dict):
+        assert isinstance(got, dict) and got.keys() == saved.keys(), path
+        for key in saved:
+            _assert_same_result(got[key], saved[key], f"{path}/{key}")
+    elif isinstance(saved, list):
+        assert isinstance(got, list) and len(got) == len(saved), path
+        for i, (g, s) in enumerate(zip(got, saved)):
+            _assert_same_result(g, s, f"{path}[{i}]")
+    elif isinstance(saved, float) and not isinstance(got, bool):
+        assert got == pytest.approx(saved, rel=1e-5, abs=0.011 if "/timeseries/" in path else 1e-9), path
+    else:
+        assert got == saved, path
 
 
 def test_a_right_fall_is_the_mirror_image_of_a_left_fall():
