@@ -13,6 +13,13 @@ env:
   observe_arms: false
   actuation_delay_ms: 0.0
   output_noise: 0.0
+  hold_residual: 0.0
+  rest_hold: false
+  rest_hold_speed_mps: 0.1
+  rest_hold_fallen_mps: 1.0
+  rest_hold_dwell_s: 0.0
+  rest_hold_rate_radps: null
+  rest_hold_min_tilt_deg: null
   motor:
     envelope: true
     no_load_speed_radps: 10.0
@@ -66,15 +73,20 @@ env:
     head_height_m: 0.3
     upright: 0.1
     head_contact: 0.0
+    range_end: 0.0
+    range_end_margin_deg: 1.0
+    joint_speed: 0.0
+    action_rate: 0.0
 direction:
   name: forward
   min_entropy: 0.0
   thesis_steps: 874400
 controller:  # how the shipped controller acts: the policy averaged with its mirror image (controller.mirror_average; training ran with name: locked, unused by training)
   name: policy
-  mirror_average: true
   stiffness: 75.0
   damping: 2.5
+  mirror_average: true
+  rest_hold: null
 task:
   name: train
   control_hz: 1000.0
@@ -100,6 +112,8 @@ agent:
   input_scaled_init: true
   normalise_inputs: false
   loss: manual
+  crossq_renorm_warmup: 100000
+  adam_beta1: 0.9
   update_order: joint
   compile: false
   policy_average_tau: 5.0e-05
@@ -107,6 +121,8 @@ agent:
   caps_temporal: 0.0
   caps_spatial: 0.0
   caps_sigma: 0.02
+  lr_decay_steps: 0
+  lr_decay_to: 0.1
 train:
   steps: 3000000
   time_limit_min: 55.0
@@ -124,6 +140,9 @@ train:
   eval_episodes: 10
   demos: null
   demo_fraction: 0.5
+  mirror_fraction: 0.0
+  mirror_average: false
+  init_from: null
   probe_cache_dir: null
   progress: false
 wandb:
@@ -132,7 +151,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 1
+seed: 0
 device: cpu
 threads: 1
 resume: false
