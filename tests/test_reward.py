@@ -8,6 +8,7 @@ from torchrl.envs.utils import step_mdp
 from safefall.simulation import reward as R
 from safefall.simulation.env import FallEnv
 from safefall.simulation.falls import FixedFalls, test_cases
+from safefall.simulation.model import PART_NAMES
 
 W = R.RewardWeights()
 
@@ -38,7 +39,8 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 def test_terms_split_into_future_and_immediate_parts():
     assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
-    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed", "action_rate")
+    assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed", "action_rate",
+                                "trunk_rotation")
 
 
 def test_torso_tilt_cost_is_zero_upright_and_c_u_lying_flat():
@@ -81,7 +83,7 @@ def test_each_term_has_its_sign_over_a_real_fall():
     assert terms["head"].sum() < 0 and (terms["head"] <= 0).all()
     assert (terms["actuation"] < 0).all()
     torch.testing.assert_close(r["reward_future"], terms["impact"] + terms["energy"] + terms["head"])
-    for t in ("upright", "range_end", "joint_speed", "action_rate"):
+    for t in ("upright", "range_end", "joint_speed", "action_rate", "trunk_rotation"):
         assert (terms[t] == 0).all(), t  # off by default
     torch.testing.assert_close(r["reward_immediate"], sum(terms[t] for t in R.IMMEDIATE_TERMS))
     torch.testing.assert_close(r["reward"], r["reward_future"] + r["reward_immediate"])
@@ -188,3 +190,26 @@ def test_action_rate_cost_charges_each_change_of_the_motor_command():
     td = env.reset()
     td = env.step(td.set("action", torch.full((1, 8), 0.5)))
     assert td["next", "reward_terms", "action_rate"].item() == pytest.approx(-0.05 * 8 * 0.25)
+
+
+def test_trunk_rotation_cost_charges_the_torso_spin_only_once_a_knee_is_down():
+    """Known answer, and a freed forward T0: no step is charged before the knees land; from the
+    knee impact on, each step costs -c_tr |omega|^2 of the torso IMU's gyro reading. A backward
+    fall never lands on the knees and is never charged. Off by default (not in the thesis)."""
+    w = R.RewardWeights(trunk_rotation=0.01)
+    gyro = np.array([[3.0, 0.0, 4.0], [3.0, 0.0, 4.0]])
+    np.testing.assert_allclose(R.trunk_rotation_cost(gyro, np.array([False, True]), w), [0.0, -0.25])
+    for direction, lands in (("forward", True), ("backward", False)):
+        env = FallEnv(FixedFalls(test_cases(direction)[:1]), 1, reward_weights=w)
+        td = env.reset()
+        charged = []
+        for _ in range(env.max_steps):
+            td = env.step(td.set("action", torch.zeros(1, 8)))
+            nxt = td["next"]
+            knee = bool(nxt["impacts", "hit"][0, PART_NAMES.index("knee")])
+            torso = nxt["imu_gyro"][0, 3:6].double()
+            expected = -0.01 * float((torso ** 2).sum()) if knee else 0.0
+            assert nxt["reward_terms", "trunk_rotation"].item() == pytest.approx(expected, rel=1e-4, abs=1e-9)
+            charged.append(knee)
+            td = step_mdp(td)
+        assert any(charged) == lands and not charged[0], direction

@@ -84,6 +84,8 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 
 _A, _P, _I3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
 _HEAD = PART_NAMES.index("head")
+_KNEE = PART_NAMES.index("knee")
+_TORSO_GYRO = slice(3 * IMU_SITES.index("imu_torso"), 3 * IMU_SITES.index("imu_torso") + 3)
 #: Every float output of a step, declared once: key (nested as a tuple) -> width. Three groups:
 #: what the sensors and the task read of the physics, the reward, and the impacts.
 OUTPUTS: dict[str | tuple[str, str], int] = {
@@ -487,6 +489,8 @@ class FallEnv(EnvBase):
             "range_end": range_end,
             "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
             "action_rate": action_rate,
+            "trunk_rotation": R.trunk_rotation_cost(buf[:, lay["imu_gyro"]][:, _TORSO_GYRO], self.impacts.hit[:, _KNEE], w)
+                              if step and w.trunk_rotation > 0 else zero,
         }
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():

@@ -24,7 +24,14 @@ action rate (``action_rate``), is not in the thesis and is off by default: an im
 how much each motor command changes from one control step to the next, the usual smoothness cost
 of learned legged controllers and one of issue 17's candidates. It charges the command the motors
 receive (after the action filter), so it acts where E4 looks: the shipped backward controller's
-E4 misses come mostly from short twitches after the body has come to rest.
+E4 misses come mostly from short twitches after the body has come to rest. A tenth, trunk
+rotation (``trunk_rotation``), is not in the thesis and is off by default: an immediate cost on the
+torso's angular speed once a knee has touched the floor. It is the term the thesis's own discussion
+asks for (5.1: "the severity of the fall would be improved if the upper body rotation was slowed
+down more"; T_F+ hits the head because "the upper body rotation has not been reduced enough"),
+after Fujiwara et al. (2006), who kept the head off the floor in forward falls by minimising the
+trunk's excess angular momentum at knee-ground contact (chapter 2). Before the knees land, the
+ankles cannot brake the rotation (Fujiwara et al. 2004, chapter 2), so nothing is charged.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -35,7 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
-IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed", "action_rate")
+IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed", "action_rate",
+                                  "trunk_rotation")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
 
 
@@ -55,6 +63,7 @@ class RewardWeights:
     range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
     joint_speed: float = 0.0  # c_js, cost per (rad/s)^2 of each actuated joint's speed per step (not in the thesis; 0 = off)
     action_rate: float = 0.0  # c_ar, cost per squared change of each motor command (in [-1, 1]) between control steps (not in the thesis; 0 = off)
+    trunk_rotation: float = 0.0  # c_tr, cost per (rad/s)^2 of the torso's angular speed per step once a knee has touched the floor (not in the thesis; 0 = off)
 
 
 def body_impact(weighted_force: np.ndarray, w: RewardWeights) -> np.ndarray:
@@ -125,3 +134,15 @@ def action_rate_cost(action: np.ndarray, action_prev: np.ndarray, w: RewardWeigh
     Off (c_ar = 0) by default."""
     d = action - action_prev
     return -w.action_rate * np.sum(d * d, axis=-1)
+
+
+def trunk_rotation_cost(gyro: np.ndarray, knee_down: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_tr |omega|^2 per control step, omega [N, 3] the torso IMU's
+    angular velocity (rad/s; its magnitude is the same in any frame), charged only in falls where
+    ``knee_down`` [N] (a knee has touched the floor, the running impact record). The upper-body
+    rotation the thesis's discussion (5.1) asks the controller to slow after knee impact. In the
+    nine forward test cases with the joints freed, the knees land 0.57-0.68 s in and the torso then
+    turns at 0.7-1.7 rad/s rms (peaks 3-11 rad/s): at c_tr = 0.01 that costs 0.7-4.3 per fall.
+    The backward cases' knees never touch the floor, so they are never charged.
+    Off (c_tr = 0) by default."""
+    return -w.trunk_rotation * np.sum(gyro * gyro, axis=-1) * knee_down
