@@ -85,7 +85,8 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 _A, _P, _I3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
 _HEAD = PART_NAMES.index("head")
 _KNEE = PART_NAMES.index("knee")
-_TORSO_GYRO = slice(3 * IMU_SITES.index("imu_torso"), 3 * IMU_SITES.index("imu_torso") + 3)
+#: The torso IMU's three gyro columns within the "imu_gyro" output (the trunk-rotation cost's input).
+_TORSO_GYRO_COLS = slice(3 * IMU_SITES.index("imu_torso"), 3 * IMU_SITES.index("imu_torso") + 3)
 #: Every float output of a step, declared once: key (nested as a tuple) -> width. Three groups:
 #: what the sensors and the task read of the physics, the reward, and the impacts.
 OUTPUTS: dict[str | tuple[str, str], int] = {
@@ -479,6 +480,10 @@ class FallEnv(EnvBase):
         if step and w.action_rate > 0 and self.actuation == "motors":  # off by default: nothing to track
             action_rate = R.action_rate_cost(action, self._action_prev, w)
             self._action_prev[:] = action
+        trunk_rotation = zero
+        if step and w.trunk_rotation > 0:  # off by default
+            gyro = buf[:, lay["imu_gyro"]][:, _TORSO_GYRO_COLS]
+            trunk_rotation = R.trunk_rotation_cost(gyro, self.impacts.hit[:, _KNEE], w)
         terms = {
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
@@ -489,8 +494,7 @@ class FallEnv(EnvBase):
             "range_end": range_end,
             "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
             "action_rate": action_rate,
-            "trunk_rotation": R.trunk_rotation_cost(buf[:, lay["imu_gyro"]][:, _TORSO_GYRO], self.impacts.hit[:, _KNEE], w)
-                              if step and w.trunk_rotation > 0 else zero,
+            "trunk_rotation": trunk_rotation,
         }
         self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
         for k, v in terms.items():
