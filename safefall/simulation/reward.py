@@ -27,8 +27,9 @@ receive (after the action filter), so it acts where E4 looks: the shipped backwa
 E4 misses come mostly from short twitches after the body has come to rest. A tenth, trunk
 rotation (``trunk_rotation``), is not in the thesis and is off by default: an immediate cost on the
 torso's angular speed once a knee has touched the floor. It is the term the thesis's own discussion
-asks for (5.1: "the severity of the fall would be improved if the upper body rotation was slowed
-down more"; T_F+ hits the head because "the upper body rotation has not been reduced enough"),
+asks for (5.1: the severity of the fall, E1, "would be improved if the upper body rotation was
+slowed down more by the controller"; T_F+ hits the head because "the upper body rotation has not
+been reduced enough"),
 after Fujiwara et al. (2006), who kept the head off the floor in forward falls by minimising the
 trunk's excess angular momentum at knee-ground contact (chapter 2). Before the knees land, the
 ankles cannot brake the rotation (Fujiwara et al. 2004, chapter 2), so nothing is charged.
