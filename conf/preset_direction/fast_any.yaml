@@ -14,7 +14,8 @@
 # A residual on the locked hold (env.hold_residual=1) stayed near locked on seed 0 (0.62 of the
 # validation falls at 1,040k steps against 0.43 without it; stopped at 58 minutes).
 # A third of it (env.hold_residual=0.3) on this preset, 120 minutes, seeds 0 and 1: 0.50 / 0.53 of unseen falls
-# against the mirror seeds' 0.28 / 0.35; fewer sideways case hits, backward's cases as locked's (controllers/curves/any-v2/hold-residual-0.3-seed*/).
+# against the mirror seeds' 0.28 / 0.35, sweep 0.62 / 0.63 (locked 0.65), no better than locked sideways, backward's cases as
+# locked's (controllers/curves/any-v2/hold-residual-0.3-seed*/).
 # Mirror-symmetry augmentation (train.mirror_fraction=0.5, half of every minibatch reflected through the
 # pilot's sagittal plane) is on: its three seeds read 0.28 / 0.35 / 0.31 of unseen falls against this
 # configuration's 0.39 / 0.42 without it (seeds 0 / 1; controllers/curves/any-v2/mirror0.5-seed*/, e8-seed*/).
