@@ -83,7 +83,8 @@ test_cases.__test__ = False  # a library function, not a pytest test
 
 
 def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool | None = None,
-                    rest_hold: bool | None = None) -> TensorDictModuleBase:
+                    rest_hold: bool | None = None, lock_directions: Sequence[str] | None = None,
+                    lock_halfwidth_deg: float | None = None) -> TensorDictModuleBase:
     """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
     policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
     (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
@@ -99,8 +100,10 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
 
     ``rest_hold`` (``controller.rest_hold``, not in the thesis): the motors hold still once the fall
     is over; it rides along in ``.env_config`` (``env.rest_hold``), which ``evaluate`` runs in. None
-    takes the folder's choice."""
-    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_mirror_average, resolve_rest_hold
+    takes the folder's choice. So do ``lock_directions`` and ``lock_halfwidth_deg``
+    (``controller.lock_*``, not in the thesis): falls sensed near those axes at their start are
+    held locked and the policy drives the rest."""
+    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_layers, resolve_mirror_average
 
     actor, env_cfg = load_actor(path, device)
     for module in actor.modules():
@@ -108,16 +111,19 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
             module.default_interaction_type = InteractionType.DETERMINISTIC
     if resolve_mirror_average(path, mirror_average):
         actor = mirror_averaged_actor(actor, env_cfg)
-    hold = resolve_rest_hold(path, rest_hold)
-    if hold is not None:
-        env_cfg = env_config(env_cfg, rest_hold=hold)
+    layers = resolve_layers(path, {"rest_hold": rest_hold, "lock_directions": lock_directions,
+                                   "lock_halfwidth_deg": lock_halfwidth_deg})
+    if layers:
+        env_cfg = env_config(env_cfg, **layers)
     actor.env_config = env_cfg
     return actor.eval()
 
 
 def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[FallSpec] | str | Path | None = None, *,
              control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
-             mirror_average: bool | None = None, rest_hold: bool | None = None, **overrides: Any) -> dict[str, Any]:
+             mirror_average: bool | None = None, rest_hold: bool | None = None,
+             lock_directions: Sequence[str] | None = None, lock_halfwidth_deg: float | None = None,
+             **overrides: Any) -> dict[str, Any]:
     """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
     ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
     task=evaluate`` does: impacts per Table 2 part, head HIC15, the computed rubric E1-E6.
@@ -126,7 +132,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
     locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
-    path (``load_controller``'s option; None: the folder's choice), and so does ``rest_hold``. ``overrides`` are ``env.*`` keys for a policy that brings no
+    path (``load_controller``'s option; None: the folder's choice), and so do ``rest_hold`` and ``lock_*``. ``overrides`` are ``env.*`` keys for a policy that brings no
     env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
@@ -141,7 +147,8 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
         cfg.controller.name = str(policy)
         controller = ev.make_controller(cfg)
     elif isinstance(policy, (str, Path)):
-        controller = ev.load_policy(policy, device, mirror_average, rest_hold)
+        controller = ev.load_policy(policy, device, mirror_average, rest_hold,
+                                    None if lock_directions is None else list(lock_directions), lock_halfwidth_deg)
     elif isinstance(policy, TensorDictModuleBase) or callable(policy):
         env_cfg = getattr(policy, "env_config", None)
         from safefall.simulation.symmetry import MirrorAveraged

@@ -17,7 +17,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from safefall.checkpoint import training_checkpoint
 from safefall.simulation.actuation import MotorConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
-from safefall.simulation.falls import DIRECTION_CHOICES, MIX_FRACTIONS, FallSampler, FallsConfig
+from safefall.simulation.falls import DIRECTION_CHOICES, DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.symmetry import MIRROR_INVARIANT
 from safefall.simulation.reward import RewardWeights
@@ -56,6 +56,8 @@ class EnvConfig:
     rest_hold_dwell_s: float = 0.0  # rest_hold: how long the torso must stay below rest_hold_speed_mps before the hold (0 = at once)
     rest_hold_rate_radps: Optional[float] = None  # rest_hold: also the torso gyro's rate below this (rad/s) to count as rest; null = speed alone
     rest_hold_min_tilt_deg: Optional[float] = None  # rest_hold: also the torso tilted at least this far from upright (deg; the pilot lying) to count as rest; null = any tilt
+    lock_directions: list[str] = field(default_factory=list)  # not in the thesis: falls whose direction, sensed at their start by the pelvis IMU, lies within lock_halfwidth_deg of one of these axes (forward | left | backward | right) are held by the locked baseline through the motors and the policy is ignored (a fall state machine); [] = off
+    lock_halfwidth_deg: float = 37.5  # lock_directions: how far off a locked axis a fall is still locked (deg); 37.5 = the sweep's bins 60-120 deg about left
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
@@ -85,6 +87,8 @@ class ControllerConfig:
     damping: float = HOLD_DAMPING  # locked baseline: Nms/rad
     mirror_average: Optional[bool] = None  # policy only, not in the thesis: act with the mean of the policy and its mirror image, (pi(o) + M_a pi(M_o o)) / 2, exactly mirror-symmetric (safefall/simulation/symmetry.py); for policies trained forward, backward or any; null = the checkpoint folder's own choice (its config.yaml), off if it names none
     rest_hold: Optional[bool] = None  # policy only, not in the thesis: once the fall is over (env.rest_hold's torso-speed test), the motors hold that pose and the policy is ignored, as a fall state machine would hand over; a test-time layer on a trained policy, whatever its training env said; null = the checkpoint folder's own choice (its config.yaml's controller.rest_hold, else its env.rest_hold)
+    lock_directions: Optional[list[str]] = None  # policy only, not in the thesis: falls sensed within lock_halfwidth_deg of these axes at their start are held locked through the motors and the policy drives the rest (env.lock_directions), a test-time layer on a trained policy; null = the checkpoint folder's own choice, else its env's
+    lock_halfwidth_deg: Optional[float] = None  # policy only: env.lock_halfwidth_deg for lock_directions; null = the folder's, else its env's
 
 
 @dataclass
@@ -398,6 +402,16 @@ def validate(cfg: Any) -> None:
                           f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
     positive("controller.stiffness", cfg.controller.stiffness, strict=False)
     positive("controller.damping", cfg.controller.damping, strict=False)
+    if cfg.controller.get("lock_directions") is not None:
+        if cfg.controller.name != "policy":
+            raise ConfigError(f"controller.lock_directions hands the falls away from those axes to a trained policy; "
+                              f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
+        unknown = [d for d in cfg.controller.lock_directions if d not in DIRECTIONS]
+        if unknown:
+            raise ConfigError(f"controller.lock_directions={list(cfg.controller.lock_directions)}: unknown direction(s) "
+                              f"{unknown}; valid choices: {list(DIRECTIONS)}")
+    if cfg.controller.get("lock_halfwidth_deg") is not None and not 0 < cfg.controller.lock_halfwidth_deg <= 180:
+        raise ConfigError(f"controller.lock_halfwidth_deg={cfg.controller.lock_halfwidth_deg} must be in (0, 180]")
     positive("task.control_hz", cfg.task.control_hz)
     positive("task.substeps", cfg.task.substeps)
     if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
@@ -435,6 +449,12 @@ def validate(cfg: Any) -> None:
     positive("env.output_noise", e.output_noise, strict=False)
     positive("env.hold_residual", e.hold_residual, strict=False)
     positive("env.rest_hold_dwell_s", e.rest_hold_dwell_s, strict=False)
+    unknown = [d for d in e.lock_directions if d not in DIRECTIONS]
+    if unknown:
+        raise ConfigError(f"env.lock_directions={list(e.lock_directions)}: unknown direction(s) {unknown}; "
+                          f"valid choices: {list(DIRECTIONS)}")
+    if not 0 < e.lock_halfwidth_deg <= 180:
+        raise ConfigError(f"env.lock_halfwidth_deg={e.lock_halfwidth_deg} must be in (0, 180]")
     if not 0 < e.rest_hold_speed_mps < e.rest_hold_fallen_mps:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")

@@ -1,5 +1,7 @@
 """The exoskeleton's motors (safefall.simulation.actuation): torque-speed envelope, stiff range ends, delay, noise."""
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
@@ -172,3 +174,50 @@ def test_a_tilt_limit_holds_only_a_pilot_lying_at_least_that_far_from_upright():
 def test_rest_hold_needs_a_rest_speed_below_the_falling_speed():
     with pytest.raises(ValueError, match="rest_speed_mps"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, rest_hold=True, rest_speed_mps=2.0, fallen_speed_mps=1.0)
+
+
+def _shoved_angles(direction: str, **env_kwargs) -> np.ndarray:
+    """Actuated joint angles (deg) over the first 0.5 s of ``direction``'s T0 (100 Hz) under full
+    alternating commands: what a policy that fights the hold would do."""
+    env = FallEnv(FixedFalls(test_cases(direction)[:1]), 1, seed=0, **env_kwargs)
+    td, angles = env.reset(), []
+    for k in range(50):
+        td = env.step(td.set("action", torch.full((1, 8), 1.0 if (k // 5) % 2 else -1.0)))
+        angles.append(td["next", "actuator_pos"][0].numpy().copy())
+        td = td["next"]
+    return np.degrees(np.array(angles))
+
+
+def test_a_fall_sensed_near_a_locked_axis_is_held_locked_whatever_the_policy_commands():
+    """env.lock_directions: a left fall with left locked moves its joints as the locked baseline's
+    (the same spring-damper through the motors), however the policy commands; a forward fall is
+    not near left, so the same commands swing its joints."""
+    locked = _zero_action_angles(actuation="locked")
+    held = _shoved_angles("left", lock_directions=("left",))
+    assert np.abs(held - locked).mean() < 3.0  # deg; measured 1.5
+    free = _shoved_angles("forward", lock_directions=("left",))
+    assert np.abs(free - _shoved_angles("forward")).max() < 1e-9
+    assert np.abs(free - free[0]).max() > 20.0  # deg: the commands move the legs; measured 41
+
+
+def test_the_pelvis_imu_senses_each_falls_direction_at_its_start():
+    """The lock decides on the tilt's azimuth in the pelvis IMU's frame: every direction of the
+    circle is read back within a degree, whatever the arms' pose, and locked exactly when within
+    the half-width of a locked axis."""
+    arms = test_cases("forward")[7].arms  # T_AS: the arms and abdomen away from T0's
+    falls = [replace(test_cases("forward")[0], name=f"d{a}", direction_deg=float(a), tilt_deg=t, arms=arms, jitter=0.01)
+             for a in range(0, 360, 15) for t in (5.0, 15.0)]
+    env = FallEnv(FixedFalls(falls), len(falls), lock_directions=("left", "backward"), lock_halfwidth_deg=37.5, seed=0)
+    env.reset()
+    sensed = np.array([env.sensed_direction_deg(i) for i in range(len(falls))])
+    wanted = np.array([f.direction_deg for f in falls])
+    assert np.abs((sensed - wanted + 180.0) % 360.0 - 180.0).max() < 1.0
+    near = [min(abs(f.direction_deg - 90.0), abs(f.direction_deg - 180.0)) < 37.5 for f in falls]
+    assert env.locked_falls.tolist() == near
+
+
+def test_lock_directions_are_fall_axes_and_the_half_width_an_angle():
+    with pytest.raises(ValueError, match="valid choices"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, lock_directions=("sideways",))
+    with pytest.raises(ValueError, match="lock_halfwidth_deg"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, lock_directions=("left",), lock_halfwidth_deg=0.0)

@@ -136,3 +136,29 @@ def test_a_controller_folder_that_records_the_rest_hold_evaluates_with_it_unless
     held = safefall.evaluate(tmp_path, "backward", cases=case, control_hz=100.0)
     assert held["rest_hold"] is True
     assert "rest_hold" not in safefall.evaluate(tmp_path, "backward", cases=case, control_hz=100.0, rest_hold=False)
+
+
+def test_a_controller_folder_that_locks_sideways_falls_hands_them_to_the_locked_hold(tmp_path):
+    """controller.lock_directions in a folder's config.yaml: a fall sensed near those axes is held
+    locked whatever the policy, so two different policies score it the same; results record it,
+    and an empty list given in Python drops it."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    shutil.copy(ROOT / "controllers" / "backward" / "policy.pt", tmp_path / "policy.pt")
+    config = OmegaConf.load(ROOT / "controllers" / "backward" / "config.yaml")
+    config.controller.lock_directions = ["left", "right"]
+    OmegaConf.save(config, tmp_path / "config.yaml")
+    assert load_policy(tmp_path).lock_directions == ["left", "right"]
+    assert load_policy(tmp_path, lock_directions=[]).lock_directions == []
+    assert safefall.load_controller(tmp_path).env_config.lock_directions == ["left", "right"]
+    case = safefall.test_cases("left")[:1]
+    held = safefall.evaluate(tmp_path, "left", cases=case, control_hz=100.0)
+    assert held["lock_directions"] == ["left", "right"] and held["lock_halfwidth_deg"] == 37.5
+    other = safefall.evaluate(ROOT / "controllers" / "forward", "left", cases=case, control_hz=100.0,
+                              lock_directions=["left"])
+    force = lambda r: [b["max_force_N"] for b in r["cases"]["T0"]["bodies"].values()]  # noqa: E731
+    assert force(held) == force(other)
+    free = safefall.evaluate(tmp_path, "left", cases=case, control_hz=100.0, lock_directions=[])
+    assert "lock_directions" not in free and force(free) != force(held)

@@ -36,6 +36,9 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.hold_residual=-1", "env.hold_residual"),
     ("env.rest_hold_speed_mps=2", "env.rest_hold_speed_mps"),
     ("env.rest_hold_dwell_s=-1", "env.rest_hold_dwell_s"),
+    ("env.lock_halfwidth_deg=0", "env.lock_halfwidth_deg"),
+    ("controller.lock_halfwidth_deg=200", "controller.lock_halfwidth_deg"),
+    ("controller.lock_directions=[left]", "controller.lock_directions"),
     ("train.mirror_fraction=1.5", "train.mirror_fraction"),
     ("controller.mirror_average=true", "controller.mirror_average"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
@@ -46,6 +49,12 @@ def test_defaults_are_the_thesis_values(make_cfg):
 def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
         validate(make_cfg(override))
+
+
+@pytest.mark.parametrize("key", ["env.lock_directions", "controller.lock_directions"])
+def test_a_lock_direction_outside_the_four_axes_is_rejected_naming_the_valid_ones(make_cfg, key):
+    with pytest.raises(ConfigError, match=rf"{key.replace('.', chr(92) + '.')}.*'up'.*\['forward', 'left', 'backward', 'right'\]"):
+        validate(make_cfg(f"{key}=[left,up]", *(["controller=policy", "checkpoint=x"] if key.startswith("controller") else [])))
 
 
 def test_wrong_types_are_rejected_at_composition(make_cfg):

@@ -150,3 +150,18 @@ def test_the_validation_report_draws_unseen_falls_from_another_seed(capsys, tmp_
     main([folder, "--falls", "3", "--json", str(tmp_path / "own.json")])
     assert json.loads((tmp_path / "own.json").read_text()) == tables["20240"]
     assert (tables["20240"]["seed"], tables["777"]["seed"]) == (20240, 777)
+
+
+def test_the_validation_report_adds_the_policy_with_falls_near_chosen_axes_locked(capsys, tmp_path):
+    """`--lock AXES`: a column for the policy whose falls near those axes are held locked from their
+    start; locking every forward fall gives locked's head hits (all of them), not the policy's."""
+    import json
+    from conftest import ROOT
+    from safefall.reporting.validation import main
+    main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--lock", "forward", "--lock-halfwidth", "180",
+          "--json", str(tmp_path / "lock.json")])
+    assert "policy" in capsys.readouterr().out
+    rows = [r for r in json.loads((tmp_path / "lock.json").read_text())["rows"] if r["falls"]]
+    assert all(r["lock"] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
+    with pytest.raises(SystemExit, match=r"sideways.*valid choices"):
+        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--lock", "sideways"])

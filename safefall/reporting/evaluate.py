@@ -58,14 +58,24 @@ class Controller:
 
     def record(self) -> dict[str, Any]:
         """What results.json and sweep files say about the controller."""
+        locked = {"lock_directions": self.lock_directions,
+                  "lock_halfwidth_deg": float(self._env_key("lock_halfwidth_deg", 37.5))} if self.lock_directions else {}
         return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {}),
-                **({"rest_hold": True} if self.rest_hold else {})}
+                **({"rest_hold": True} if self.rest_hold else {}), **locked}
 
     @property
     def rest_hold(self) -> bool:
         """Whether the motors hold still once the fall is over (env.rest_hold, in the env it runs in)."""
+        return bool(self._env_key("rest_hold", False))
+
+    @property
+    def lock_directions(self) -> list[str]:
+        """The axes near which falls are held locked from their start (env.lock_directions, in the env it runs in)."""
+        return [str(d) for d in self._env_key("lock_directions", [])]
+
+    def _env_key(self, key: str, default: Any) -> Any:
         env = self.runs_in(self.env_cfg) if self.env_cfg is not None else self.env_overrides
-        return bool(env.get("rest_hold", False)) if env is not None else False
+        return env.get(key, default) if env is not None else default
 
     def runs_in(self, env_cfg: Any) -> Any:
         """The env configuration this controller runs in, given the caller's: ``env_overrides`` applied."""
@@ -134,7 +144,8 @@ def folder_run_config(path: str | Path) -> Any:
 
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
-                rest_hold: bool | None = None) -> Controller:
+                rest_hold: bool | None = None, lock_directions: list[str] | None = None,
+                lock_halfwidth_deg: float | None = None) -> Controller:
     """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
 
     ``mirror_average`` (see ``policy_controller``): None takes the folder's own choice
@@ -142,23 +153,36 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_ave
     as it was measured. Refused for a policy trained on left or right falls: its mirror image
     would act on falls it never saw. ``rest_hold`` (``controller.rest_hold``): the motors hold
     still once the fall is over; None takes the folder's ``controller.rest_hold``, else the env it
-    trained in."""
+    trained in. ``lock_directions`` / ``lock_halfwidth_deg`` (``controller.lock_*``): falls near those
+    axes are held locked from their start and the policy drives the others; None, likewise."""
     actor, env_cfg = load_actor(path, device)
     controller = policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
-    hold = resolve_rest_hold(path, rest_hold)
-    if hold is not None:
-        controller.env_overrides = {**controller.env_overrides, "rest_hold": hold}
+    layers = resolve_layers(path, {"rest_hold": rest_hold, "lock_directions": lock_directions,
+                                   "lock_halfwidth_deg": lock_halfwidth_deg})
+    controller.env_overrides = {**controller.env_overrides, **layers}
     return controller
 
 
-def resolve_rest_hold(path: str | Path, requested: bool | None) -> bool | None:
-    """``requested``, else the folder's ``controller.rest_hold``; None leaves the training env's
-    ``env.rest_hold`` in force."""
-    if requested is not None:
-        return bool(requested)
+#: ``controller`` keys that layer an ``env`` key of the same name on a trained policy at test time,
+#: whatever its training env said: the fall state machine around the policy (not in the thesis).
+TEST_TIME_LAYERS: tuple[str, ...] = ("rest_hold", "lock_directions", "lock_halfwidth_deg")
+
+
+def resolve_layers(path: str | Path, requested: dict[str, Any]) -> dict[str, Any]:
+    """The env overrides of ``TEST_TIME_LAYERS`` for the policy at ``path``: each ``requested`` value,
+    else the folder's ``controller.<key>`` (its config.yaml); a key that is None in both is left
+    out, so the training env's own value stays in force."""
     run = folder_run_config(path)
-    chosen = run.controller.get("rest_hold") if run is not None else None
-    return None if chosen is None else bool(chosen)
+    layers = {}
+    for key in TEST_TIME_LAYERS:
+        value = requested.get(key)
+        if value is None and run is not None:
+            value = run.controller.get(key)
+        if OmegaConf.is_config(value) or isinstance(value, tuple):
+            value = list(value)
+        if value is not None:
+            layers[key] = value
+    return layers
 
 
 def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
@@ -189,7 +213,8 @@ def make_controller(cfg: Any) -> Controller:
         return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
     if name == "policy":
         return load_policy(cfg.checkpoint, cfg.device, cfg.controller.get("mirror_average"),
-                           cfg.controller.get("rest_hold"))
+                           cfg.controller.get("rest_hold"), cfg.controller.get("lock_directions"),
+                           cfg.controller.get("lock_halfwidth_deg"))
     raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
 
 

@@ -189,6 +189,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rest-hold", action="store_true",
                         help="also the policy holding still once the fall is over (controller.rest_hold), "
                              "a column 'rest_hold' between the policy and locked")
+    parser.add_argument("--lock", default=None, metavar="DIRS",
+                        help="also the policy with the falls sensed near these axes (comma-separated, e.g. "
+                             "left,right) held locked from their start (controller.lock_directions), a column "
+                             "'lock' between the policy and locked")
+    parser.add_argument("--lock-halfwidth", type=float, default=None, metavar="DEG",
+                        help="with --lock: how far off each axis a fall is locked (default: the folder's, else 37.5)")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -209,7 +215,7 @@ def main(argv: list[str] | None = None) -> None:
     falls, hz = validator.falls, validator.validation_rate[0]
     hits = {}
     terms = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args)):
         results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
         if args.terms:
@@ -229,16 +235,33 @@ def main(argv: list[str] | None = None) -> None:
                                                "episode_sums": terms}, indent=1))
 
 
-def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False,
-                       rest_hold: bool = False) -> list[tuple[str, Controller]]:
+def _lock(args: Any) -> tuple[list[str], float | None] | None:
+    """``--lock`` / ``--lock-halfwidth`` as (directions, half-width); None without ``--lock``."""
+    from safefall.simulation.falls import DIRECTIONS
+
+    if args.lock is None:
+        return None
+    directions = [d.strip() for d in args.lock.split(",") if d.strip()]
+    unknown = [d for d in directions if d not in DIRECTIONS]
+    if unknown or not directions:
+        raise SystemExit(f"--lock {args.lock!r}: unknown direction(s) {unknown}; valid choices: {list(DIRECTIONS)}")
+    if args.lock_halfwidth is not None and not 0 < args.lock_halfwidth <= 180:
+        raise SystemExit(f"--lock-halfwidth {args.lock_halfwidth} must be in (0, 180]")
+    return directions, args.lock_halfwidth
+
+
+def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False, rest_hold: bool = False,
+                       lock: tuple[list[str], float | None] | None = None) -> list[tuple[str, Controller]]:
     """The report's columns: the trained policy in ``folder`` as its folder configures it, with
     ``mirror_average`` also the policy averaged with its mirror image, with ``rest_hold`` also the
-    policy holding still once the fall is over, and the locked baseline."""
+    policy holding still once the fall is over, with ``lock`` also the policy with the falls near
+    those axes held locked, and the locked baseline."""
     from omegaconf import OmegaConf
 
     mirrored = [("mirror_avg", load_policy(folder, mirror_average=True))] if mirror_average else []
     held = [("rest_hold", load_policy(folder, rest_hold=True))] if rest_hold else []
-    return [("policy", load_policy(folder)), *mirrored, *held,
+    gated = [("lock", load_policy(folder, lock_directions=lock[0], lock_halfwidth_deg=lock[1]))] if lock else []
+    return [("policy", load_policy(folder)), *mirrored, *held, *gated,
             ("locked", make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))]
 
 
@@ -250,7 +273,7 @@ def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
     falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
     hz, substeps = control_rate(cfg.env, args.hz) if args.hz else validator.test_rate
     table = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args)):
         results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
         table[name] = head_hits_near_cases(validator.cases, results, args.near_cases)
     print(f"{cfg.direction.name}: head-hit share over {args.near_cases} jittered copies of each test case "

@@ -29,6 +29,13 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
   baseline's spring-damper, within the motor envelope, and the policy's actions are ignored to the
   episode's end. A real exoskeleton's fall state machine would do the same; the late leg swings
   into end stops that E4 reads as jitter after rest (docs/experiments.md) are the policy's.
+* ``lock_directions`` (not in the thesis, empty = off): a fall whose direction, read at its start
+  from the pelvis IMU's gravity reading (the azimuth of the tilt in the pelvis frame, what a fall
+  detector sees), lies within ``lock_halfwidth_deg`` of one of these axes is held by the locked
+  baseline's spring-damper about its initial pose, through the motors and within their envelope,
+  for the whole fall; the policy's actions are ignored. A fall state machine that hands the falls
+  where locking is safest (sideways: Qiu et al.'s locked exoskeleton, issue 18's sweep) to the
+  state of the art and the others to the policy.
 * The fall's total mass comes from its ``FallSpec`` (the sampler draws it, 4.1.2 item 4) and is
   set in one place, ``set_total_mass``; the ``mass`` observation is that total (kg), read back
   with ``mj_getTotalmass``.
@@ -56,7 +63,7 @@ from torchrl.envs import EnvBase
 
 from safefall.simulation import reward as R
 from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
-from safefall.simulation.falls import FallSource, FallSpec
+from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
                             PART_NAMES, Humanoid, PhysicsConfig, load_model)
@@ -142,6 +149,8 @@ class FallEnv(EnvBase):
         rest_dwell_s: float = 0.0,
         rest_rate_radps: float | None = None,
         rest_min_tilt_deg: float | None = None,
+        lock_directions: Sequence[str] = (),
+        lock_halfwidth_deg: float = 37.5,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -168,6 +177,12 @@ class FallEnv(EnvBase):
         if rest_dwell_s < 0:
             raise ValueError(f"rest_dwell_s (how long the torso must stay slow before rest_hold holds) must be >= 0, "
                              f"got {rest_dwell_s}")
+        unknown = sorted(set(lock_directions) - set(DIRECTIONS))
+        if unknown:
+            raise ValueError(f"lock_directions: unknown direction(s) {unknown}; valid choices: {list(DIRECTIONS)}")
+        if not 0 < lock_halfwidth_deg <= 180:
+            raise ValueError(f"lock_halfwidth_deg (how far off a locked direction's axis a fall is locked) must be "
+                             f"in (0, 180], got {lock_halfwidth_deg}")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.num_envs = n = int(num_envs)
         self.falls = falls
@@ -184,6 +199,8 @@ class FallEnv(EnvBase):
         self.rest_dwell_s = float(rest_dwell_s)
         self.rest_rate_radps = None if rest_rate_radps is None else float(rest_rate_radps)
         self._rest_max_cos_tilt = None if rest_min_tilt_deg is None else float(np.cos(np.radians(rest_min_tilt_deg)))
+        self.lock_directions = tuple(lock_directions) if actuation == "motors" else ()
+        self.lock_halfwidth_deg = float(lock_halfwidth_deg)
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
         self.physics = physics or PhysicsConfig()
@@ -221,6 +238,8 @@ class FallEnv(EnvBase):
         self._resting = np.zeros(n, dtype=bool)  # rest_hold: holding _q_rest, actions ignored
         self._slow_s = np.zeros(n)  # rest_hold: how long the fallen torso has stayed below rest_speed_mps
         self._q_rest = np.zeros((n, len(ACTUATED_JOINTS)))
+        self._locked_fall = np.zeros(n, dtype=bool)  # lock_directions: held locked from the start, actions ignored
+        self._pelvis_gravity = slice(3 * IMU_SITES.index("imu_pelvis"), 3 * IMU_SITES.index("imu_pelvis") + 3)
         self._torso_velocity = h.sensor_slices["velocity"][3 * IMU_SITES.index("imu_torso"):][:3]
         self._torso_gyro = h.sensor_slices["gyro"][3 * IMU_SITES.index("imu_torso"):][:3]
         self._layout, self._width = _columns()
@@ -339,6 +358,22 @@ class FallEnv(EnvBase):
         self._action_prev[i] = 0.0  # the action filter's reset state
         self._fallen[i] = self._resting[i] = False
         self._slow_s[i] = 0.0
+        if self.lock_directions:
+            self._locked_fall[i] = self._near_locked_axis(self.sensed_direction_deg(i))
+
+    def sensed_direction_deg(self, i: int) -> float:
+        """Fall i's direction as its pelvis IMU sees it now (deg, 0 = forward, 90 = the pilot's left):
+        the azimuth of gravity's horizontal part in the pelvis frame, which points where the pelvis
+        tilts (nan when it stands upright)."""
+        g = self.humanoid.imu_gravity(self.datas[i])[self._pelvis_gravity]
+        if np.hypot(g[0], g[1]) < 1e-9:
+            return float("nan")
+        return float(np.degrees(np.arctan2(g[1], g[0])) % 360.0)
+
+    def _near_locked_axis(self, direction_deg: float) -> bool:
+        """Whether ``direction_deg`` lies within ``lock_halfwidth_deg`` of a ``lock_directions`` axis."""
+        return any(abs((direction_deg - DIRECTIONS[name] + 180.0) % 360.0 - 180.0) <= self.lock_halfwidth_deg
+                   for name in self.lock_directions)
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -361,9 +396,10 @@ class FallEnv(EnvBase):
         hit = self.impacts.hit[i]
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
-                if self._resting[i]:  # rest_hold: the pose of the moment of rest, the policy ignored
-                    command = np.clip(self._hold_torque(i, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof],
-                                                        self._q_rest[i]) / h.gear, -1.0, 1.0)
+                if self._locked_fall[i] or self._resting[i]:  # the locked hold, the policy ignored: about the
+                    about = self._q_rest[i] if self._resting[i] else None  # initial pose (lock_directions) or rest's (rest_hold)
+                    command = np.clip(self._hold_torque(i, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof], about) / h.gear,
+                                      -1.0, 1.0)
                 elif self.hold_residual:
                     command = np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
                                       d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0)
@@ -383,7 +419,7 @@ class FallEnv(EnvBase):
             peak = max(peak, total)
             if self.record_head:
                 self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
-        if self.rest_hold and not self._resting[i]:  # decided once per control step, on the sensor the policy reads
+        if self.rest_hold and not self._resting[i] and not self._locked_fall[i]:  # decided once per control step, on the sensor the policy reads
             speed = float(np.linalg.norm(d.sensordata[self._torso_velocity]))
             self._fallen[i] |= speed > self.fallen_speed_mps
             slow = self._fallen[i] and speed < self.rest_speed_mps
@@ -409,7 +445,8 @@ class FallEnv(EnvBase):
         """The locked baseline's spring-damper torque (Nm) about fall i's initial pose (or ``about``) at
         joint angles ``q`` and speeds ``qd``: what locked joints feel (the ``actuator_torque`` input of a
         locked fall), what ``hold_residual`` adds, as a share of peak torque, to the motors' command,
-        and what ``rest_hold`` commands once the fall has come to rest."""
+        what ``rest_hold`` commands once the fall has come to rest, and what ``lock_directions``
+        commands throughout a locked fall."""
         target = self._q0_actuated[i] if about is None else about
         return -self.locked_stiffness * (q - target) - self.locked_damping * qd
 
@@ -417,6 +454,11 @@ class FallEnv(EnvBase):
     def resting(self) -> np.ndarray:
         """[N] bool: which falls ``rest_hold`` is holding still (a copy)."""
         return self._resting.copy()
+
+    @property
+    def locked_falls(self) -> np.ndarray:
+        """[N] bool: which falls ``lock_directions`` holds locked from their start (a copy)."""
+        return self._locked_fall.copy()
 
     def _approach_speeds(self, m, d, contacts, parts, geoms, hit, buf: np.ndarray) -> dict[int, float]:
         """Speed toward the floor of each not-yet-hit part's contact point, before contact forces act."""
