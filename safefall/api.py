@@ -132,11 +132,16 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     ``results["summary"]``...). ``policy`` is a TorchRL module or callable (``load_controller``'s,
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
     locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
-    path (``load_controller``'s option; None: the folder's choice), and so do ``rest_hold`` and ``lock_*``. ``overrides`` are ``env.*`` keys for a policy that brings no
+    path (``load_controller``'s option; None: the folder's choice), and so do ``rest_hold`` and ``lock_*``,
+    which for any other policy are keys of the env it runs in. ``overrides`` are ``env.*`` keys for a policy that brings no
     env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
     check_direction(direction)
+    layers = {k: v for k, v in (("rest_hold", rest_hold), ("lock_directions", lock_directions),
+                                ("lock_halfwidth_deg", lock_halfwidth_deg)) if v is not None}
+    if layers and not (isinstance(policy, (str, Path)) and str(policy) not in ("locked", "freed")):
+        overrides = {**overrides, **{k: list(v) if k == "lock_directions" else v for k, v in layers.items()}}
     cfg = OmegaConf.create({"env": env_config(**overrides), "task": OmegaConf.structured(TaskConfig(name="evaluate")),
                             "direction": {"name": direction}, "seed": int(seed), "device": device,
                             "controller": OmegaConf.structured(ControllerConfig(name="policy")),

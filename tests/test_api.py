@@ -162,3 +162,13 @@ def test_a_controller_folder_that_locks_sideways_falls_hands_them_to_the_locked_
     assert force(held) == force(other)
     free = safefall.evaluate(tmp_path, "left", cases=case, control_hz=100.0, lock_directions=[])
     assert "lock_directions" not in free and force(free) != force(held)
+
+
+def test_the_freed_joints_with_a_lock_hand_the_locked_falls_to_the_hold():
+    """evaluate("freed", lock_directions=...): the lock is a key of the env the freed joints run in,
+    so a left fall near left is held (none of the first three left cases hits the head, against the
+    freed joints' 3 of 3, measured)."""
+    cases = safefall.test_cases("left")[:3]
+    freed = safefall.evaluate("freed", "left", cases=cases, control_hz=100.0)
+    held = safefall.evaluate("freed", "left", cases=cases, control_hz=100.0, lock_directions=["left"])
+    assert held["summary"]["head_hits"] < freed["summary"]["head_hits"]
