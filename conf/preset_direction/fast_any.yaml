@@ -16,6 +16,9 @@
 # A third of it (env.hold_residual=0.3) on this preset, 120 minutes, seeds 0 and 1: 0.50 / 0.53 of unseen falls
 # against the mirror seeds' 0.28 / 0.35, sweep 0.62 / 0.63 (locked 0.65), no better than locked sideways, backward's cases as
 # locked's (controllers/curves/any-v2/hold-residual-0.3-seed*/).
+# Handing the falls sensed within 37.5 deg of left or right to locked's hold (controller.lock_directions=[left,right],
+# two fresh seeds of this preset, 1,521,600 steps): 36-case head hits 20 / 19 -> 8, but unseen falls 0.39 / 0.41 -> 0.49 / 0.47
+# (controllers/curves/any-v2/lock-sideways-seed*/); not adopted.
 # Mirror-symmetry augmentation (train.mirror_fraction=0.5, half of every minibatch reflected through the
 # pilot's sagittal plane) is on: its three seeds read 0.28 / 0.35 / 0.31 of unseen falls against this
 # configuration's 0.39 / 0.42 without it (seeds 0 / 1; controllers/curves/any-v2/mirror0.5-seed*/, e8-seed*/).
