@@ -138,10 +138,11 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     from safefall.reporting import evaluate as ev
 
     check_direction(direction)
-    layers = {k: v for k, v in (("rest_hold", rest_hold), ("lock_directions", lock_directions),
-                                ("lock_halfwidth_deg", lock_halfwidth_deg)) if v is not None}
-    if layers and not (isinstance(policy, (str, Path)) and str(policy) not in ("locked", "freed")):
-        overrides = {**overrides, **{k: list(v) if k == "lock_directions" else v for k, v in layers.items()}}
+    layers = {"rest_hold": rest_hold, "lock_directions": None if lock_directions is None else list(lock_directions),
+              "lock_halfwidth_deg": lock_halfwidth_deg}
+    from_folder = isinstance(policy, (str, Path)) and str(policy) not in ("locked", "freed")
+    if not from_folder:  # no folder to layer them on: keys of the env the policy runs in
+        overrides = {**overrides, **{k: v for k, v in layers.items() if v is not None}}
     cfg = OmegaConf.create({"env": env_config(**overrides), "task": OmegaConf.structured(TaskConfig(name="evaluate")),
                             "direction": {"name": direction}, "seed": int(seed), "device": device,
                             "controller": OmegaConf.structured(ControllerConfig(name="policy")),
@@ -151,9 +152,8 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     if isinstance(policy, (str, Path)) and str(policy) in ("locked", "freed"):
         cfg.controller.name = str(policy)
         controller = ev.make_controller(cfg)
-    elif isinstance(policy, (str, Path)):
-        controller = ev.load_policy(policy, device, mirror_average, rest_hold,
-                                    None if lock_directions is None else list(lock_directions), lock_halfwidth_deg)
+    elif from_folder:
+        controller = ev.load_policy(policy, device, mirror_average, **layers)
     elif isinstance(policy, TensorDictModuleBase) or callable(policy):
         env_cfg = getattr(policy, "env_config", None)
         from safefall.simulation.symmetry import MirrorAveraged

@@ -266,6 +266,16 @@ def fall_sampler(direction: str, env_cfg: Any) -> FallSampler:
     return FallSampler(direction, as_dataclass(FallsConfig, env_cfg.falls), bool(env_cfg.get("randomise_mass", True)))
 
 
+def _check_lock(group: str, directions: Any, halfwidth_deg: float | None) -> None:
+    """``<group>.lock_directions`` names fall axes and ``<group>.lock_halfwidth_deg`` an angle in (0, 180]; None skips."""
+    unknown = [d for d in directions or () if d not in DIRECTIONS]
+    if unknown:
+        raise ConfigError(f"{group}.lock_directions={list(directions)}: unknown direction(s) {unknown}; "
+                          f"valid choices: {list(DIRECTIONS)}")
+    if halfwidth_deg is not None and not 0 < halfwidth_deg <= 180:
+        raise ConfigError(f"{group}.lock_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
+
+
 def validate(cfg: Any) -> None:
     """Check values that types cannot: choices, signs, ranges. Raises ConfigError naming the key."""
     def choice(key: str, value: Any, valid) -> None:
@@ -402,16 +412,10 @@ def validate(cfg: Any) -> None:
                           f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
     positive("controller.stiffness", cfg.controller.stiffness, strict=False)
     positive("controller.damping", cfg.controller.damping, strict=False)
-    if cfg.controller.get("lock_directions") is not None:
-        if cfg.controller.name != "policy":
-            raise ConfigError(f"controller.lock_directions hands the falls away from those axes to a trained policy; "
-                              f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
-        unknown = [d for d in cfg.controller.lock_directions if d not in DIRECTIONS]
-        if unknown:
-            raise ConfigError(f"controller.lock_directions={list(cfg.controller.lock_directions)}: unknown direction(s) "
-                              f"{unknown}; valid choices: {list(DIRECTIONS)}")
-    if cfg.controller.get("lock_halfwidth_deg") is not None and not 0 < cfg.controller.lock_halfwidth_deg <= 180:
-        raise ConfigError(f"controller.lock_halfwidth_deg={cfg.controller.lock_halfwidth_deg} must be in (0, 180]")
+    if cfg.controller.get("lock_directions") is not None and cfg.controller.name != "policy":
+        raise ConfigError(f"controller.lock_directions hands the falls away from those axes to a trained policy; "
+                          f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
+    _check_lock("controller", cfg.controller.get("lock_directions"), cfg.controller.get("lock_halfwidth_deg"))
     positive("task.control_hz", cfg.task.control_hz)
     positive("task.substeps", cfg.task.substeps)
     if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
@@ -449,12 +453,7 @@ def validate(cfg: Any) -> None:
     positive("env.output_noise", e.output_noise, strict=False)
     positive("env.hold_residual", e.hold_residual, strict=False)
     positive("env.rest_hold_dwell_s", e.rest_hold_dwell_s, strict=False)
-    unknown = [d for d in e.lock_directions if d not in DIRECTIONS]
-    if unknown:
-        raise ConfigError(f"env.lock_directions={list(e.lock_directions)}: unknown direction(s) {unknown}; "
-                          f"valid choices: {list(DIRECTIONS)}")
-    if not 0 < e.lock_halfwidth_deg <= 180:
-        raise ConfigError(f"env.lock_halfwidth_deg={e.lock_halfwidth_deg} must be in (0, 180]")
+    _check_lock("env", e.lock_directions, e.lock_halfwidth_deg)
     if not 0 < e.rest_hold_speed_mps < e.rest_hold_fallen_mps:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")
