@@ -18,6 +18,7 @@ from safefall.checkpoint import training_checkpoint
 from safefall.simulation.actuation import MotorConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
+from safefall.simulation.env import LOCK_HALFWIDTH_DEG
 from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.symmetry import MIRROR_INVARIANT
 from safefall.simulation.reward import RewardWeights
@@ -57,7 +58,7 @@ class EnvConfig:
     rest_hold_rate_radps: Optional[float] = None  # rest_hold: also the torso gyro's rate below this (rad/s) to count as rest; null = speed alone
     rest_hold_min_tilt_deg: Optional[float] = None  # rest_hold: also the torso tilted at least this far from upright (deg; the pilot lying) to count as rest; null = any tilt
     lock_directions: list[str] = field(default_factory=list)  # not in the thesis: falls whose direction, sensed at their start by the pelvis IMU, lies within lock_halfwidth_deg of one of these axes (forward | left | backward | right) are held by the locked baseline through the motors and the policy is ignored (a fall state machine); [] = off
-    lock_halfwidth_deg: float = 37.5  # lock_directions: how far off a locked axis a fall is still locked (deg); 37.5 = the sweep's bins 60-120 deg about left
+    lock_halfwidth_deg: float = LOCK_HALFWIDTH_DEG  # lock_directions: how far off a locked axis a fall is still locked (deg); 37.5 = the sweep's bins 60-120 deg about left
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py

@@ -12,7 +12,7 @@ from torchrl.envs.libs.gym import GymEnv
 
 from safefall.simulation.actuation import MotorConfig
 from safefall.config import as_dataclass, fall_sampler
-from safefall.simulation.env import FallEnv, policy_observation_keys
+from safefall.simulation.env import LOCK_HALFWIDTH_DEG, FallEnv, policy_observation_keys
 from safefall.simulation.falls import MIX_FRACTIONS, FallSource
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.probe import cached_input_scale, probe_input_scale
@@ -50,7 +50,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         rest_dwell_s=float(env_cfg.get("rest_hold_dwell_s", 0.0)),
         rest_rate_radps=None if env_cfg.get("rest_hold_rate_radps") is None else float(env_cfg.rest_hold_rate_radps),
         rest_min_tilt_deg=None if env_cfg.get("rest_hold_min_tilt_deg") is None else float(env_cfg.rest_hold_min_tilt_deg),
-        lock_directions=tuple(env_cfg.get("lock_directions", ())), lock_halfwidth_deg=float(env_cfg.get("lock_halfwidth_deg", 37.5)),
+        lock_directions=tuple(env_cfg.get("lock_directions", ())), lock_halfwidth_deg=float(env_cfg.get("lock_halfwidth_deg", LOCK_HALFWIDTH_DEG)),
         pelvis_height_m=float(env_cfg.falls.pelvis_height_m),
         contact_force_threshold_n=float(env_cfg.contact_force_threshold_n),
         record_head_acceleration=record_head_acceleration,

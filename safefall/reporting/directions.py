@@ -63,12 +63,12 @@ def sector_rates(sweep: dict[str, Any], half_width_deg: float = 45.0) -> dict[st
     """Head-hit rate within ``half_width_deg`` of each direction's axis (forward, left, backward,
     right; a fall on a sector's edge counts in both): what issue 18 compares an ``any`` controller
     with the directional ones on (within +-45 deg of forward and of backward)."""
-    from safefall.simulation.falls import DIRECTIONS
+    from safefall.simulation.falls import DIRECTIONS, degrees_off
 
     out = {}
     for name, axis in DIRECTIONS.items():
         inside = [f["head_hit"] for f in sweep["falls"]
-                  if abs((f["direction_deg"] - axis + 180.0) % 360.0 - 180.0) <= half_width_deg + 1e-9]
+                  if degrees_off(f["direction_deg"], axis) <= half_width_deg + 1e-9]
         out[name] = sum(inside) / len(inside) if inside else float("nan")
     return out
 

@@ -26,7 +26,7 @@ from torchrl.envs.utils import step_mdp
 
 from safefall.config import as_dataclass, load_run_config
 from safefall.learning.factory import make_environment, zero_policy
-from safefall.simulation.env import policy_observation_keys
+from safefall.simulation.env import LOCK_HALFWIDTH_DEG, policy_observation_keys
 from safefall.simulation.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
 from safefall.simulation.impacts import summarise
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
@@ -59,7 +59,7 @@ class Controller:
     def record(self) -> dict[str, Any]:
         """What results.json and sweep files say about the controller."""
         locked = {"lock_directions": self.lock_directions,
-                  "lock_halfwidth_deg": float(self._env_key("lock_halfwidth_deg", 37.5))} if self.lock_directions else {}
+                  "lock_halfwidth_deg": float(self._env_key("lock_halfwidth_deg", LOCK_HALFWIDTH_DEG))} if self.lock_directions else {}
         return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {}),
                 **({"rest_hold": True} if self.rest_hold else {}), **locked}
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from safefall.reporting.evaluate import Controller, run_falls, summary
 from safefall.learning.factory import fall_input_scale
-from safefall.simulation.falls import FallsConfig, FallSpec, arm_pose, test_cases
+from safefall.simulation.falls import FallsConfig, FallSpec, arm_pose, degrees_off, test_cases
 from safefall.config import as_dataclass
 
 
@@ -216,7 +216,7 @@ def off_axis_head_hits(sweep: dict[str, Any], axis_deg: float, bin_deg: float = 
     of the absolute offset, 0-180 deg, both sides of the axis pooled."""
     rates: dict[str, dict[int, list[bool]]] = {}
     for f in sweep["falls"]:
-        off = abs((f["direction_deg"] - axis_deg + 180.0) % 360.0 - 180.0)
+        off = degrees_off(f["direction_deg"], axis_deg)
         b = int(min(off, 180.0 - 1e-9) // bin_deg * bin_deg)
         rates.setdefault(f["arms"], {}).setdefault(b, []).append(bool(f["head_hit"]))
     return {arms: {b: sum(v) / len(v) for b, v in sorted(bins.items())} for arms, bins in rates.items()}

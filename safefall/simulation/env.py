@@ -63,7 +63,7 @@ from torchrl.envs import EnvBase
 
 from safefall.simulation import reward as R
 from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
-from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec
+from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, degrees_off
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
                             PART_NAMES, Humanoid, PhysicsConfig, load_model)
@@ -74,6 +74,8 @@ POLICY_OBSERVATION_KEYS: tuple[str, ...] = (
     "actuator_pos", "actuator_vel", "actuator_torque", "mass",
     "imu_accel", "imu_gyro", "imu_velocity", "imu_gravity",
 )
+#: ``lock_directions``'s default half-width (deg): the sweep's bins 60-120 deg about left and 240-300 about right.
+LOCK_HALFWIDTH_DEG = 37.5
 #: Opt-in extra input, not in the thesis (``env.observe_arms``): the co-contracted upper body's
 #: joint angles (rad), which the exoskeleton's own sensors cannot see. Appended after the
 #: thesis's 97 inputs, so their layout is unchanged.
@@ -150,7 +152,7 @@ class FallEnv(EnvBase):
         rest_rate_radps: float | None = None,
         rest_min_tilt_deg: float | None = None,
         lock_directions: Sequence[str] = (),
-        lock_halfwidth_deg: float = 37.5,
+        lock_halfwidth_deg: float = LOCK_HALFWIDTH_DEG,
         pelvis_height_m: float = 0.87,
         contact_force_threshold_n: float = 1.0,
         record_head_acceleration: bool = True,
@@ -372,8 +374,7 @@ class FallEnv(EnvBase):
 
     def _near_locked_axis(self, direction_deg: float) -> bool:
         """Whether ``direction_deg`` lies within ``lock_halfwidth_deg`` of a ``lock_directions`` axis."""
-        return any(abs((direction_deg - DIRECTIONS[name] + 180.0) % 360.0 - 180.0) <= self.lock_halfwidth_deg
-                   for name in self.lock_directions)
+        return any(degrees_off(direction_deg, DIRECTIONS[name]) <= self.lock_halfwidth_deg for name in self.lock_directions)
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -24,6 +24,13 @@ from safefall.simulation.model import COCONTRACTED_JOINTS, joint_ranges_deg
 #: Fall axis per direction with its own axis: section 4.1.2's two (item 1) and the sideways two of
 #: chapter 7's future work, in counter-clockwise order seen from above.
 DIRECTIONS: dict[str, float] = {"forward": 0.0, "left": 90.0, "backward": 180.0, "right": 270.0}
+
+
+def degrees_off(direction_deg: float, axis_deg: float) -> float:
+    """How far ``direction_deg`` lies from ``axis_deg`` around the circle, in [0, 180] deg."""
+    return abs((direction_deg - axis_deg + 180.0) % 360.0 - 180.0)
+
+
 #: The direction whose training falls cover the full circle (one policy for every direction).
 ANY = "any"
 #: Every valid ``direction``: the four axes and ``any``.
