@@ -84,7 +84,7 @@ test_cases.__test__ = False  # a library function, not a pytest test
 
 def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool | None = None,
                     rest_hold: bool | None = None, lock_directions: Sequence[str] | None = None,
-                    lock_halfwidth_deg: float | None = None) -> TensorDictModuleBase:
+                    lock_halfwidth_deg: float | None = None, route: dict[str, str] | None = None) -> TensorDictModuleBase:
     """A trained controller (``controllers/<name>/``, a run directory or a ``policy.pt``) as a TorchRL
     policy module: TensorDict with ``"observation"`` in, ``"action"`` out, the Gaussian's mean action
     (tanh of its mean, as the thesis tests it, 4.2) unless an exploration type is set around it.
@@ -102,8 +102,21 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
     is over; it rides along in ``.env_config`` (``env.rest_hold``), which ``evaluate`` runs in. None
     takes the folder's choice. So do ``lock_directions`` and ``lock_halfwidth_deg``
     (``controller.lock_*``, not in the thesis): falls sensed near those axes at their start are
-    held locked and the policy drives the rest."""
+    held locked and the policy drives the rest.
+
+    A folder that routes falls to other controllers (``controller.route``, e.g. ``controllers/any``)
+    is refused: its controllers act in different envs (the backward one filters at 4.8 Hz), which
+    one policy module cannot; so is a non-empty ``route``. ``evaluate`` runs it whole; ``route={}``
+    loads its own policy alone."""
     from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_layers, resolve_mirror_average
+    from safefall.reporting.evaluate import folder_run_config
+
+    run = folder_run_config(path)
+    routed = route if route is not None else (run.controller.get("route") if run is not None else None)
+    if routed:
+        raise ValueError(f"{path} with controller.route {dict(routed)} is a fall state machine whose controllers "
+                         "run in their own envs, which one policy module cannot; use safefall.evaluate(path, ..., "
+                         "route=...) to run it whole, or load_controller(path, route={}) for its own policy alone")
 
     actor, env_cfg = load_actor(path, device)
     for module in actor.modules():
@@ -123,6 +136,7 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
              control_hz: float = 1000.0, baseline: str | None = None, seed: int = 0, device: str = "cpu",
              mirror_average: bool | None = None, rest_hold: bool | None = None,
              lock_directions: Sequence[str] | None = None, lock_halfwidth_deg: float | None = None,
+             route: dict[str, str] | None = None, route_halfwidth_deg: float | None = None,
              **overrides: Any) -> dict[str, Any]:
     """Run ``policy`` on ``cases`` (the nine test cases of ``direction`` by default, or a list of
     ``FallSpec``s, or a falls file) at the test rate (1 kHz) and score them as ``python run.py
@@ -133,8 +147,11 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     your own), a controller path, or ``"locked"`` / ``"freed"``; ``baseline="locked"`` adds the
     locked joints on the same falls under ``"baseline"``. ``mirror_average`` applies to a controller
     path (``load_controller``'s option; None: the folder's choice), and so do ``rest_hold`` and ``lock_*``,
-    which for any other policy are keys of the env it runs in. ``overrides`` are ``env.*`` keys for a policy that brings no
-    env configuration of its own."""
+    which for any other policy are keys of the env it runs in. ``route`` (``controller.route``, not in
+    the thesis) makes any of them a fall state machine: ``{"backward": "controllers/backward",
+    "left": "locked"}`` hands the falls sensed at their start within ``route_halfwidth_deg`` (45) of
+    those axes to those controllers, each in its own env; None takes a folder's choice. ``overrides``
+    are ``env.*`` keys for a policy that brings no env configuration of its own."""
     from safefall.reporting import evaluate as ev
 
     check_direction(direction)
@@ -152,14 +169,17 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     if isinstance(policy, (str, Path)) and str(policy) in ("locked", "freed"):
         cfg.controller.name = str(policy)
         controller = ev.make_controller(cfg)
+        controller = ev.with_route(controller, route, route_halfwidth_deg, device)
     elif from_folder:
-        controller = ev.load_policy(policy, device, mirror_average, **layers)
+        controller = ev.load_policy(policy, device, mirror_average, **layers, route=route,
+                                    route_halfwidth_deg=route_halfwidth_deg)
     elif isinstance(policy, TensorDictModuleBase) or callable(policy):
         env_cfg = getattr(policy, "env_config", None)
         from safefall.simulation.symmetry import MirrorAveraged
 
-        controller = ev.Controller("policy", "motors", _mean_action(policy), env_cfg=env_cfg,
-                                   mirror_average=isinstance(policy, MirrorAveraged))
+        controller = ev.with_route(ev.Controller("policy", "motors", _mean_action(policy), env_cfg=env_cfg,
+                                                 mirror_average=isinstance(policy, MirrorAveraged)),
+                                   route, route_halfwidth_deg, device)
     else:
         raise TypeError(f"policy must be a TorchRL module or callable, a controller path, or 'locked' / 'freed'; "
                         f"got {type(policy).__name__}")

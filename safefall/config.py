@@ -90,6 +90,8 @@ class ControllerConfig:
     rest_hold: Optional[bool] = None  # policy only, not in the thesis: once the fall is over (env.rest_hold's torso-speed test), the motors hold that pose and the policy is ignored, as a fall state machine would hand over; a test-time layer on a trained policy, whatever its training env said; null = the checkpoint folder's own choice (its config.yaml's controller.rest_hold, else its env.rest_hold)
     lock_directions: Optional[list[str]] = None  # policy only, not in the thesis: falls sensed within lock_halfwidth_deg of these axes at their start are held locked through the motors and the policy drives the rest (env.lock_directions), a test-time layer on a trained policy; null = the checkpoint folder's own choice, else its env's
     lock_halfwidth_deg: Optional[float] = None  # policy only: env.lock_halfwidth_deg for lock_directions; null = the folder's, else its env's
+    route: Any = None  # not in the thesis: a fall state machine that hands each fall, by the direction its pelvis IMU senses at the fall's start, to another controller: a mapping fall axis (forward | left | backward | right) -> locked | freed | a controller folder (in a folder's config.yaml, relative to it); falls within route_halfwidth_deg of an axis go to its controller (the nearest axis's), the others to this one; null = the checkpoint folder's own choice (off if it names none), {} = off (typed Any: Hydra would merge an override into a typed dict and refuse its new keys)
+    route_halfwidth_deg: Optional[float] = None  # route: how far off an axis a fall still goes to its controller (deg); null = the folder's, else 45 (four 90-deg sectors)
 
 
 @dataclass
@@ -277,6 +279,22 @@ def _check_lock(group: str, directions: Any, halfwidth_deg: float | None) -> Non
         raise ConfigError(f"{group}.lock_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
 
 
+def _check_route(route: Any, halfwidth_deg: float | None) -> None:
+    """``controller.route`` maps fall axes to ``locked``, ``freed`` or an existing controller folder, and
+    ``controller.route_halfwidth_deg`` is an angle in (0, 180]; None skips."""
+    if route is not None and not isinstance(route, dict) and not OmegaConf.is_dict(route):
+        raise ConfigError(f"controller.route={route!r} must map fall axes to controllers, e.g. "
+                          "controller.route={backward:controllers/backward,left:locked}")
+    for axis, target in (route or {}).items():
+        if axis not in DIRECTIONS:
+            raise ConfigError(f"controller.route: unknown direction {axis!r}; valid choices: {list(DIRECTIONS)}")
+        if str(target) not in ("locked", "freed") and not Path(str(target)).exists():
+            raise ConfigError(f"controller.route.{axis}={target!r}: no such controller folder; valid choices: "
+                              "locked, freed, or a run directory / controller folder holding policy.pt")
+    if halfwidth_deg is not None and not 0 < halfwidth_deg <= 180:
+        raise ConfigError(f"controller.route_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
+
+
 def validate(cfg: Any) -> None:
     """Check values that types cannot: choices, signs, ranges. Raises ConfigError naming the key."""
     def choice(key: str, value: Any, valid) -> None:
@@ -417,6 +435,7 @@ def validate(cfg: Any) -> None:
         raise ConfigError(f"controller.lock_directions hands the falls away from those axes to a trained policy; "
                           f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
     _check_lock("controller", cfg.controller.get("lock_directions"), cfg.controller.get("lock_halfwidth_deg"))
+    _check_route(cfg.controller.get("route"), cfg.controller.get("route_halfwidth_deg"))
     positive("task.control_hz", cfg.task.control_hz)
     positive("task.substeps", cfg.task.substeps)
     if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):

@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from safefall.checkpoint import CheckpointError, write_json_atomic
 from safefall.config import ConfigError, validate
-from safefall.reporting.evaluate import evaluate, format_table, make_controller
+from safefall.reporting.evaluate import evaluate, format_table, make_controller, run_baseline
 from safefall.simulation.falls import FallFileError
 
 
@@ -44,9 +44,9 @@ def set_threads(cfg: DictConfig) -> int:
 
 
 def _baseline(cfg: DictConfig):
-    if not cfg.get("baseline") or cfg.baseline == cfg.controller.name:
+    if not cfg.get("baseline") or (cfg.baseline == cfg.controller.name and not cfg.controller.get("route")):
         return None
-    return make_controller(OmegaConf.merge(cfg, {"controller": {"name": cfg.baseline}}))
+    return run_baseline(cfg)
 
 
 def task_evaluate(cfg: DictConfig, out: Path) -> dict[str, Any]:
@@ -78,12 +78,12 @@ def task_generalise(cfg: DictConfig, out: Path) -> None:
         if controller.name == "policy":  # which policy: reports name it by its folder, not by where the sweep went
             sweep["checkpoint"] = str(Path(cfg.checkpoint).resolve())
         sweeps.append(sweep)
-        name = f"generalise_{controller.name}"
+        name = f"generalise_{controller.label}"
         write_sweep(sweep, out, name)
         for quantity in ("head_max_force_N", "head_impact_velocity_mps"):
             save(polar_head_impact(sweep, quantity), out / "figures" / f"{name}_{quantity}.png")
         s = sweep["summary"]
-        print(f"{controller.name}: {s['falls']} falls at {sweep['control_hz']:g} Hz in {sweep['wall_clock_s']:.1f} s; "
+        print(f"{controller.label}: {s['falls']} falls at {sweep['control_hz']:g} Hz in {sweep['wall_clock_s']:.1f} s; "
               f"head hits {s['head_hits']} ({s['head_hit_rate']:.0%})")
         print(format_off_axis(off_axis_head_hits(sweep, direction_axis(cfg.direction.name))))
     if len(sweeps) == 2:  # the fall-direction report: the controller against the baseline all the way round

@@ -172,3 +172,31 @@ def test_the_freed_joints_with_a_lock_hand_the_locked_falls_to_the_hold():
     freed = safefall.evaluate("freed", "left", cases=cases, control_hz=100.0)
     held = safefall.evaluate("freed", "left", cases=cases, control_hz=100.0, lock_directions=["left"])
     assert held["summary"]["head_hits"] < freed["summary"]["head_hits"]
+
+
+def test_a_controller_folder_that_routes_backward_falls_hands_them_to_its_neighbour(tmp_path):
+    """controller.route in a folder's config.yaml, its folders relative to it (``../backward``): the
+    backward fall is driven by the backward controller, as that controller alone drives it, and the
+    results name the route; route={} given in Python drops it."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    for name in ("forward", "backward"):
+        shutil.copytree(ROOT / "controllers" / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns("generalise_*", "seeds", "figures", "results.json", "noise.json"))
+    config = OmegaConf.load(tmp_path / "forward" / "config.yaml")
+    config.controller.route = {"backward": "../backward"}
+    OmegaConf.save(config, tmp_path / "forward" / "config.yaml")
+    assert load_policy(tmp_path / "forward").routes["backward"].checkpoint == str(tmp_path / "forward" / "../backward")
+    assert not load_policy(tmp_path / "forward", route={}).routes
+    with pytest.raises(ValueError, match=r"fall state machine.*safefall.evaluate.*route=\{\}"):
+        safefall.load_controller(tmp_path / "forward")
+    assert safefall.load_controller(tmp_path / "forward", route={}) is not None
+    case = safefall.test_cases("backward")[:1]
+    routed = safefall.evaluate(tmp_path / "forward", "backward", cases=case, control_hz=100.0)
+    own = safefall.evaluate(tmp_path / "backward", "backward", cases=case, control_hz=100.0)
+    alone = safefall.evaluate(tmp_path / "forward", "backward", cases=case, control_hz=100.0, route={})
+    force = lambda r: [b["max_force_N"] for b in r["cases"]["T0"]["bodies"].values()]  # noqa: E731
+    assert force(routed) == force(own) != force(alone)
+    assert routed["route"]["backward"]["mirror_average"] is True and "route" not in alone

@@ -6,6 +6,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigAttributeError, ValidationError
 
 from safefall.config import ConfigError, load_run_config, validate
+from conftest import ROOT
 
 
 def test_defaults_are_the_thesis_values(make_cfg):
@@ -39,6 +40,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.lock_halfwidth_deg=0", "env.lock_halfwidth_deg"),
     ("controller.lock_halfwidth_deg=200", "controller.lock_halfwidth_deg"),
     ("controller.lock_directions=[left]", "controller.lock_directions"),
+    ("controller.route_halfwidth_deg=0", "controller.route_halfwidth_deg"),
     ("train.mirror_fraction=1.5", "train.mirror_fraction"),
     ("controller.mirror_average=true", "controller.mirror_average"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
@@ -112,3 +114,20 @@ def test_mirror_augmentation_on_a_sideways_direction_is_refused_naming_the_valid
 def test_a_learning_rate_decay_outside_its_range_is_refused(make_cfg, override, named):
     with pytest.raises(ConfigError, match=named):
         validate(make_cfg(override))
+
+
+@pytest.mark.parametrize("route,message", [
+    ("{sideways:locked}", r"controller\.route: unknown direction 'sideways'.*\['forward', 'left', 'backward', 'right'\]"),
+    ("{left:no/such/folder}", r"controller\.route\.left='no/such/folder'.*valid choices: locked, freed"),
+    ("[left]", r"controller\.route=.*must map fall axes to controllers"),
+])
+def test_a_route_maps_fall_axes_to_controllers_that_exist(make_cfg, route, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(make_cfg(f"controller.route={route}"))
+
+
+def test_a_route_to_locked_and_a_controller_folder_is_valid(make_cfg):
+    backward = ROOT / "controllers" / "backward"
+    cfg = make_cfg(f"controller.route={{left:locked,backward:{backward}}}", "controller.route_halfwidth_deg=30")
+    validate(cfg)
+    assert dict(cfg.controller.route) == {"left": "locked", "backward": str(backward)}

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 import torch
@@ -186,3 +187,53 @@ def test_the_freed_baseline_drops_a_runs_hold_residual():
     held, _ = run_falls(env_config(hold_residual=1.0), freed, falls, control_hz=100.0, substeps=2, seed=0)
     plain, _ = run_falls(env_config(), freed, falls, control_hz=100.0, substeps=2, seed=0)
     assert held["T0"]["bodies"] == plain["T0"]["bodies"] and held["T0"]["head_hit"]
+
+
+def test_a_route_hands_each_fall_to_the_controller_nearest_its_sensed_direction():
+    """controller.route's state machine: a fall within the half-width of a routed axis goes to that
+    axis's controller (the nearest axis's where sectors overlap), every other fall, and an upright
+    one (no direction), to the controller itself."""
+    from safefall.reporting.evaluate import baseline_controller
+
+    freed, locked = baseline_controller("freed"), baseline_controller("locked")
+    routed = replace(freed, routes={"backward": locked, "left": replace(locked, name="left")}, route_halfwidth_deg=60)
+    groups = {sub.name: idx for sub, idx in routed.split([0.0, 179.0, 125.0, 140.0, 95.0, float("nan"), 235.0, 250.0])}
+    assert groups == {"freed": [0, 5, 7], "locked": [1, 3, 6], "left": [2, 4]}
+    assert all(not sub.routes for sub, _ in routed.split([0.0, 180.0]))
+
+
+def test_a_routed_controller_scores_each_fall_as_its_own_controller_does():
+    """Routing freed's backward falls to locked: the backward fall reads locked's impacts and the
+    forward one freed's, each as if run alone; results record the route."""
+    import safefall
+
+    falls = [safefall.test_cases("forward")[0], replace(safefall.test_cases("backward")[0], name="B0")]
+    routed = safefall.evaluate("freed", cases=falls, control_hz=100.0, route={"backward": "locked"})
+    freed = safefall.evaluate("freed", cases=falls, control_hz=100.0)
+    locked = safefall.evaluate("locked", cases=falls[1:], control_hz=100.0)
+    forces = lambda case: [b["max_force_N"] for b in case["bodies"].values()]  # noqa: E731
+    assert forces(routed["cases"]["T0"]) == forces(freed["cases"]["T0"])
+    assert forces(routed["cases"]["B0"]) == forces(locked["cases"]["B0"]) != forces(freed["cases"]["B0"])
+    assert routed["cases"]["B0"]["rubric"]["E6"] == locked["cases"]["B0"]["rubric"]["E6"]
+    assert routed["route"] == {"backward": {"controller": "locked"}} and routed["route_halfwidth_deg"] == 45.0
+
+
+def test_a_routed_locked_controller_is_compared_with_plain_locked(make_cfg, tmp_path):
+    """baseline=locked beside controller=locked with a route: the baseline is the plain locked joints
+    (head hit in T0, measured above), not the routed controller (freed, which routes T0 here)."""
+    cfg = make_cfg("controller=locked", "controller.route={forward:freed}", "baseline=locked", f"cases={_t0_file(tmp_path)}",
+                   "env.episode_s=1.0", "task.control_hz=100")
+    results = evaluate(cfg)
+    assert results["route"] == {"forward": {"controller": "freed"}}
+    assert results["baseline"]["controller"] == "locked" and "route" not in results["baseline"]
+    forces = lambda r: [b["max_force_N"] for b in r["cases"]["T0"]["bodies"].values()]  # noqa: E731
+    assert forces(results) != forces(results["baseline"])
+
+
+def test_the_noise_test_refuses_a_routed_controller_naming_why(make_cfg):
+    """Appendix A's noise scales with one env's inputs; a routed controller's falls run in several."""
+    from safefall.reporting.sweeps import noise_robustness
+
+    cfg = make_cfg("task=noise", "controller=locked", "controller.route={backward:freed}")
+    with pytest.raises(ValueError, match=r"task=noise.*\['backward'\].*run task=noise on each"):
+        noise_robustness(cfg, make_controller(cfg))

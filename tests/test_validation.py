@@ -165,3 +165,20 @@ def test_the_validation_report_adds_the_policy_with_falls_near_chosen_axes_locke
     assert all(r["lock"] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
     with pytest.raises(SystemExit, match=r"sideways.*valid choices"):
         main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--lock", "sideways"])
+
+
+def test_the_validation_report_adds_the_policy_routing_falls_near_chosen_axes_to_other_controllers(capsys, tmp_path):
+    """`--route AXIS=TARGET`: a column for the policy as a fall state machine; routing every forward
+    fall to locked gives locked's head hits, not the policy's, and the locked column stays plain locked."""
+    import json
+    from conftest import ROOT
+    from safefall.reporting.validation import main
+    main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "forward=locked", "--route-halfwidth", "180",
+          "--json", str(tmp_path / "route.json")])
+    assert "route" in capsys.readouterr().out
+    rows = [r for r in json.loads((tmp_path / "route.json").read_text())["rows"] if r["falls"]]
+    assert all(r["route"] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
+    with pytest.raises(SystemExit, match=r"sideways.*valid choices"):
+        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "sideways=locked"])
+    with pytest.raises(SystemExit, match=r"AXIS=TARGET"):
+        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "left"])

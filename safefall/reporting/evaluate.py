@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
@@ -27,7 +27,7 @@ from torchrl.envs.utils import step_mdp
 from safefall.config import as_dataclass, load_run_config
 from safefall.learning.factory import make_environment, zero_policy
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG, policy_observation_keys
-from safefall.simulation.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, test_cases
+from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec, FixedFalls, arm_pose, degrees_off, load_falls, test_cases
 from safefall.simulation.impacts import summarise
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
 from safefall.simulation.reward import TERMS
@@ -35,6 +35,8 @@ from safefall.reporting.rubric import RubricConfig, score_case
 
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
+#: ``controller.route_halfwidth_deg``'s default: four 90-deg sectors about the four fall axes.
+ROUTE_HALFWIDTH_DEG = 45.0
 
 
 @dataclass
@@ -55,13 +57,38 @@ class Controller:
     env_cfg: Any = None
     env_overrides: dict[str, Any] = field(default_factory=dict)
     mirror_average: bool = False  # a policy acting with the mean of itself and its mirror image
+    checkpoint: str | None = None  # where a trained policy was loaded from (recorded for route targets)
+    routes: dict[str, "Controller"] = field(default_factory=dict)  # controller.route: fall axis -> its controller
+    route_halfwidth_deg: float = ROUTE_HALFWIDTH_DEG  # controller.route_halfwidth_deg
 
     def record(self) -> dict[str, Any]:
         """What results.json and sweep files say about the controller."""
         locked = {"lock_directions": self.lock_directions,
                   "lock_halfwidth_deg": float(self._env_key("lock_halfwidth_deg", LOCK_HALFWIDTH_DEG))} if self.lock_directions else {}
+        routed = {"route": {axis: {**sub.record(), **({"checkpoint": sub.checkpoint} if sub.checkpoint else {})}
+                            for axis, sub in self.routes.items()},
+                  "route_halfwidth_deg": self.route_halfwidth_deg} if self.routes else {}
         return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {}),
-                **({"rest_hold": True} if self.rest_hold else {}), **locked}
+                **({"rest_hold": True} if self.rest_hold else {}), **locked, **routed}
+
+    @property
+    def label(self) -> str:
+        """The name files and printouts give it: ``<name>_routed`` with a route, which is no longer plain locked or freed."""
+        return f"{self.name}_routed" if self.routes else self.name
+
+    def split(self, directions_deg: Sequence[float]) -> list[tuple["Controller", list[int]]]:
+        """The fall state machine of ``controller.route``: which controller drives each fall, given the
+        direction its pelvis IMU sensed at the fall's start. A fall within ``route_halfwidth_deg`` of a
+        routed axis goes to that axis's controller (the nearest axis's, where sectors overlap), every
+        other fall (and one standing upright, nan) to this controller without its routes. Returns
+        (controller, fall indices) pairs, this controller's first."""
+        own = replace(self, routes={})
+        groups: dict[str | None, list[int]] = {None: []}
+        for i, d in enumerate(directions_deg):
+            off = {axis: degrees_off(d, DIRECTIONS[axis]) for axis in self.routes} if np.isfinite(d) else {}
+            axis = min(off, key=off.get) if off else None
+            groups.setdefault(axis if axis is not None and off[axis] <= self.route_halfwidth_deg else None, []).append(i)
+        return [(own if axis is None else self.routes[axis], idx) for axis, idx in groups.items() if idx]
 
     @property
     def rest_hold(self) -> bool:
@@ -145,7 +172,8 @@ def folder_run_config(path: str | Path) -> Any:
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
                 rest_hold: bool | None = None, lock_directions: list[str] | None = None,
-                lock_halfwidth_deg: float | None = None) -> Controller:
+                lock_halfwidth_deg: float | None = None, route: dict[str, str] | None = None,
+                route_halfwidth_deg: float | None = None) -> Controller:
     """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
 
     ``mirror_average`` (see ``policy_controller``): None takes the folder's own choice
@@ -154,13 +182,46 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_ave
     would act on falls it never saw. ``rest_hold`` (``controller.rest_hold``): the motors hold
     still once the fall is over; None takes the folder's ``controller.rest_hold``, else the env it
     trained in. ``lock_directions`` / ``lock_halfwidth_deg`` (``controller.lock_*``): falls near those
-    axes are held locked from their start and the policy drives the others; None, likewise."""
+    axes are held locked from their start and the policy drives the others; None, likewise.
+    ``route`` / ``route_halfwidth_deg`` (``controller.route*``, see ``with_route``): falls near those
+    axes go to other controllers; None takes the folder's ``controller.route`` (its controller folders
+    relative to the folder, e.g. ``../backward``), else none."""
     actor, env_cfg = load_actor(path, device)
     controller = policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
+    controller.checkpoint = str(path)
     layers = resolve_layers(path, {"rest_hold": rest_hold, "lock_directions": lock_directions,
                                    "lock_halfwidth_deg": lock_halfwidth_deg})
     controller.env_overrides = {**controller.env_overrides, **layers}
-    return controller
+    run = folder_run_config(path)
+    if route is None and run is not None:  # a folder's own route: its controller folders relative to it
+        folder = Path(path) if Path(path).is_dir() else Path(path).parent
+        route = {axis: str(target) if str(target) in BASELINES else str(folder / str(target))
+                 for axis, target in (run.controller.get("route") or {}).items()}
+    if route_halfwidth_deg is None and run is not None:
+        route_halfwidth_deg = run.controller.get("route_halfwidth_deg")
+    return with_route(controller, route, route_halfwidth_deg, device)
+
+
+def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_deg: float | None = None,
+               device: str | torch.device = "cpu", stiffness: float = HOLD_STIFFNESS,
+               damping: float = HOLD_DAMPING) -> Controller:
+    """``controller`` as a fall state machine (``controller.route``, not in the thesis): the falls its
+    pelvis IMU senses, at their start, within ``halfwidth_deg`` (default 45) of an axis of ``route``
+    go to that axis's controller (``locked``, ``freed``, or a controller folder, loaded with its own
+    choices and env, and without a route of its own), the others to ``controller``. Each
+    controller runs its falls in the env it was trained in, as an exoskeleton that switches
+    between controllers at the fall's start would; ``run_falls`` does the split. Empty or None
+    ``route``: ``controller`` unchanged."""
+    if not route:
+        return controller
+    from safefall.config import _check_route
+
+    route = {str(axis): str(target) for axis, target in dict(route).items()}
+    _check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
+    routes = {axis: baseline_controller(target, stiffness, damping) if target in BASELINES
+              else load_policy(target, device, route={}) for axis, target in route.items()}
+    halfwidth = ROUTE_HALFWIDTH_DEG if halfwidth_deg is None else float(halfwidth_deg)
+    return replace(controller, routes=routes, route_halfwidth_deg=halfwidth)
 
 
 #: ``controller`` keys that layer an ``env`` key of the same name on a trained policy at test time,
@@ -202,20 +263,34 @@ def resolve_mirror_average(path: str | Path, requested: bool | None) -> bool:
 
 
 def make_controller(cfg: Any) -> Controller:
-    """``locked``: the state of the art (PD hold of the initial pose, actuation removed);
-    ``freed``: the joints left free (zero motor torque); ``policy``: a trained SAC policy
-    from ``checkpoint``."""
-    name = cfg.controller.name
-    if name == "locked":
-        return Controller("locked", "locked", zero_policy, float(cfg.controller.stiffness),
-                          float(cfg.controller.damping))
-    if name == "freed":
-        return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
+    """``cfg.controller``: a baseline (``baseline_controller``) or ``policy``, a trained SAC policy from
+    ``checkpoint``; with ``controller.route``, a fall state machine over several (``with_route``)."""
+    c = cfg.controller
+    name = c.name
+    if name not in (*BASELINES, "policy"):
+        raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
+    route, halfwidth = c.get("route"), c.get("route_halfwidth_deg")
     if name == "policy":
-        return load_policy(cfg.checkpoint, cfg.device, cfg.controller.get("mirror_average"),
-                           cfg.controller.get("rest_hold"), cfg.controller.get("lock_directions"),
-                           cfg.controller.get("lock_halfwidth_deg"))
-    raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
+        return load_policy(cfg.checkpoint, cfg.device, c.get("mirror_average"), c.get("rest_hold"),
+                           c.get("lock_directions"), c.get("lock_halfwidth_deg"), route, halfwidth)
+    gains = _hold_gains(cfg)
+    return with_route(baseline_controller(name, *gains), route, halfwidth, cfg.get("device", "cpu"), *gains)
+
+
+def _hold_gains(cfg: Any) -> tuple[float, float]:
+    """The locked baseline's hold (``controller.stiffness`` / ``damping``; section 4.2's where unset)."""
+    return float(cfg.controller.get("stiffness", HOLD_STIFFNESS)), float(cfg.controller.get("damping", HOLD_DAMPING))
+
+
+BASELINES = ("locked", "freed")
+
+
+def baseline_controller(name: str, stiffness: float = HOLD_STIFFNESS, damping: float = HOLD_DAMPING) -> Controller:
+    """``locked``: the state of the art (PD hold of the initial pose, actuation removed); ``freed``:
+    the joints left free (zero motor torque, no hold residual whatever the env says)."""
+    if name == "locked":
+        return Controller("locked", "locked", zero_policy, float(stiffness), float(damping))
+    return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
 
 
 def evaluation_falls(cfg: Any) -> list[FallSpec]:
@@ -235,7 +310,13 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
 
     With ``sums``, each fall's entry also holds ``episode_sums``: every reward term (section
     4.1.3) summed over the episode, and ``torso_tilt``, the sum of (1 - cos tilt) of the torso,
-    whatever its reward weight: what the reward saw of the fall, for diagnosis."""
+    whatever its reward weight: what the reward saw of the fall, for diagnosis.
+
+    A routed controller (``controller.route``) runs each of its controllers' falls in that
+    controller's own env, split by the direction each fall's pelvis IMU senses at its start."""
+    if controller.routes:
+        return _run_routed(env_cfg, controller, falls, control_hz=control_hz, substeps=substeps, seed=seed,
+                           device=device, record=record, sums=sums, input_scale=input_scale)
     env = make_environment(controller.runs_in(env_cfg), FixedFalls(falls), num_envs=len(falls), control_hz=control_hz,
                            substeps=substeps, actuation=controller.actuation,
                            locked_stiffness=controller.stiffness, locked_damping=controller.damping,
@@ -273,6 +354,30 @@ def run_falls(env_cfg: Any, controller: Controller, falls: list[FallSpec], *, co
                   for i in range(len(falls))]
     env.close()
     return cases, series
+
+
+def sensed_directions(env_cfg: Any, falls: list[FallSpec], seed: int = 0) -> list[float]:
+    """Each fall's direction as its pelvis IMU senses it at the fall's start (deg; nan upright):
+    what a fall state machine reads to choose a controller (``FallEnv.sensed_direction_deg``)."""
+    env = make_environment(env_cfg, FixedFalls(falls), num_envs=len(falls), control_hz=float(env_cfg.control_hz),
+                           substeps=int(env_cfg.substeps), seed=seed)
+    env.reset()
+    directions = [env.base_env.sensed_direction_deg(i) for i in range(len(falls))]
+    env.close()
+    return directions
+
+
+def _run_routed(env_cfg: Any, controller: Controller, falls: list[FallSpec], **kw: Any
+                ) -> tuple[dict[str, dict[str, Any]], list[dict] | None]:
+    """``run_falls`` of a routed controller: each controller's falls in its env, merged in ``falls``' order."""
+    cases: dict[str, dict[str, Any]] = {}
+    series: list[dict] | None = [{}] * len(falls) if kw["record"] else None
+    for sub, idx in controller.split(sensed_directions(controller.runs_in(env_cfg), falls, kw["seed"])):
+        part, part_series = run_falls(sub.env_cfg or env_cfg, sub, [falls[i] for i in idx], **kw)
+        cases.update(part)
+        for i, s in zip(idx, part_series or ()):
+            series[i] = s
+    return {f.name: cases[f.name] for f in falls}, series
 
 
 def summary(cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -321,10 +426,16 @@ def evaluate(cfg: Any, controller: Controller | None = None, falls: list[FallSpe
     falls = evaluation_falls(cfg) if falls is None else falls
     results = evaluate_controller(cfg, controller, falls)
     baseline = cfg.get("baseline")
-    if baseline and baseline != controller.name:
-        base_cfg = OmegaConf.merge(cfg, {"controller": {"name": baseline}})
-        results["baseline"] = evaluate_controller(base_cfg, make_controller(base_cfg), falls)
+    if baseline and (baseline != controller.name or controller.routes):
+        results["baseline"] = evaluate_controller(cfg, run_baseline(cfg, baseline), falls)
     return results
+
+
+def run_baseline(cfg: Any, name: str | None = None) -> Controller:
+    """The run's baseline (``name``, else ``cfg.baseline``: locked or freed) with its hold gains
+    (``controller.stiffness`` / ``damping``) and nothing else of ``cfg.controller``: a routed
+    controller is compared with the plain baseline, not with a routed one."""
+    return baseline_controller(name or cfg.baseline, *_hold_gains(cfg))
 
 
 def format_table(results: dict[str, Any]) -> str:

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torchrl.envs.utils import step_mdp
 
-from safefall.reporting.evaluate import Controller
+from safefall.reporting.evaluate import Controller, sensed_directions
 from safefall.learning.factory import make_environment
 from safefall.simulation.falls import FallSpec, FixedFalls
 
@@ -67,6 +67,8 @@ def render_comparison(cfg: Any, controller: Controller, baseline: Controller | N
     r = cfg.render
     kw = dict(control_hz=cfg.task.control_hz, substeps=cfg.task.substeps, fps=r.fps, width=r.width,
               height=r.height, camera=r.camera)
+    if controller.routes:  # a fall state machine: the controller this fall's start hands it to
+        (controller, _), = controller.split(sensed_directions(controller.runs_in(controller.env_cfg or cfg.env), [fall]))
     runs = [(controller.name, fall_frames(controller.env_cfg or cfg.env, controller, fall, **kw))]
     if baseline is not None:
         runs.insert(0, (baseline.name, fall_frames(cfg.env, baseline, fall, **kw)))

@@ -123,6 +123,9 @@ def noise_robustness(cfg: Any, controller: Controller) -> dict[str, Any]:
     figure: the noise-free value and the mean, min and max over the draws."""
     from omegaconf import OmegaConf
 
+    if controller.routes:  # its controllers run in envs of their own, each with its own input scale
+        raise ValueError(f"task=noise adds input noise in one env; this controller routes {list(controller.routes)} falls "
+                         "to controllers with envs of their own (controller.route): run task=noise on each of them")
     draws = int(cfg.noise.draws)
     cases = test_cases(cfg.direction.name, as_dataclass(FallsConfig, cfg.env.falls))
     env_cfg = OmegaConf.merge(controller.env_cfg or cfg.env, {"input_noise": float(cfg.noise.fraction)})

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from safefall.config import as_dataclass, load_run_config
-from safefall.reporting.evaluate import Controller, load_policy, make_controller, run_falls
+from safefall.reporting.evaluate import Controller, load_policy, run_baseline, run_falls
 from safefall.simulation.falls import MIX_FRACTIONS, FallSampler, FallsConfig, FallSpec, arm_pose, shoulder_back_halves, test_cases
 
 
@@ -195,6 +195,12 @@ def main(argv: list[str] | None = None) -> None:
                              "'lock' between the policy and locked")
     parser.add_argument("--lock-halfwidth", type=float, default=None, metavar="DEG",
                         help="with --lock: how far off each axis a fall is locked (default: the folder's, else 37.5)")
+    parser.add_argument("--route", default=None, metavar="AXIS=TARGET,...",
+                        help="also the policy as a fall state machine (controller.route): falls sensed near each "
+                             "AXIS at their start go to TARGET (locked, freed or a controller folder), e.g. "
+                             "backward=controllers/backward,left=locked; a column 'route' between the policy and locked")
+    parser.add_argument("--route-halfwidth", type=float, default=None, metavar="DEG",
+                        help="with --route: how far off each axis a fall goes to its controller (default 45)")
     parser.add_argument("--json", default=None, help="also write the table here")
     parser.add_argument("--terms", action="store_true",
                         help="also print each reward term and the torso tilt, summed over the episode, "
@@ -215,7 +221,8 @@ def main(argv: list[str] | None = None) -> None:
     falls, hz = validator.falls, validator.validation_rate[0]
     hits = {}
     terms = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args)):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args),
+                                               _route(args)):
         results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
         if args.terms:
@@ -250,19 +257,38 @@ def _lock(args: Any) -> tuple[list[str], float | None] | None:
     return directions, args.lock_halfwidth
 
 
+def _route(args: Any) -> tuple[dict[str, str], float | None] | None:
+    """``--route`` / ``--route-halfwidth`` as (axis -> target, half-width); None without ``--route``."""
+    from safefall.config import ConfigError, _check_route
+
+    if args.route is None:
+        return None
+    pairs = [p.strip() for p in args.route.split(",") if p.strip()]
+    if not pairs or not all(p.count("=") == 1 for p in pairs):
+        raise SystemExit(f"--route {args.route!r}: give AXIS=TARGET pairs, comma-separated, e.g. "
+                         "backward=controllers/backward,left=locked")
+    route = dict(p.split("=") for p in pairs)
+    try:
+        _check_route(route, args.route_halfwidth)
+    except ConfigError as err:
+        raise SystemExit(f"--route: {err}") from None
+    return route, args.route_halfwidth
+
+
 def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False, rest_hold: bool = False,
-                       lock: tuple[list[str], float | None] | None = None) -> list[tuple[str, Controller]]:
+                       lock: tuple[list[str], float | None] | None = None,
+                       route: tuple[dict[str, str], float | None] | None = None) -> list[tuple[str, Controller]]:
     """The report's columns: the trained policy in ``folder`` as its folder configures it, with
     ``mirror_average`` also the policy averaged with its mirror image, with ``rest_hold`` also the
     policy holding still once the fall is over, with ``lock`` also the policy with the falls near
-    those axes held locked, and the locked baseline."""
-    from omegaconf import OmegaConf
-
+    those axes held locked, with ``route`` also the policy handing the falls near those axes to
+    other controllers, and the locked baseline."""
     mirrored = [("mirror_avg", load_policy(folder, mirror_average=True))] if mirror_average else []
     held = [("rest_hold", load_policy(folder, rest_hold=True))] if rest_hold else []
     gated = [("lock", load_policy(folder, lock_directions=lock[0], lock_halfwidth_deg=lock[1]))] if lock else []
-    return [("policy", load_policy(folder)), *mirrored, *held, *gated,
-            ("locked", make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}})))]
+    routed = [("route", load_policy(folder, route=route[0], route_halfwidth_deg=route[1]))] if route else []
+    return [("policy", load_policy(folder)), *mirrored, *held, *gated, *routed,
+            ("locked", run_baseline(cfg, "locked"))]
 
 
 def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
@@ -273,7 +299,8 @@ def _near_cases(cfg: Any, folder: Any, validator: Validator, args: Any) -> None:
     falls = near_case_falls(validator.cases, args.near_cases, float(cfg.env.falls.jitter))
     hz, substeps = control_rate(cfg.env, args.hz) if args.hz else validator.test_rate
     table = {}
-    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args)):
+    for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args),
+                                               _route(args)):
         results, _ = run_falls(cfg.env, controller, falls, control_hz=hz, substeps=substeps, seed=validator.seed)
         table[name] = head_hits_near_cases(validator.cases, results, args.near_cases)
     print(f"{cfg.direction.name}: head-hit share over {args.near_cases} jittered copies of each test case "
