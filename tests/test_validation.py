@@ -152,33 +152,28 @@ def test_the_validation_report_draws_unseen_falls_from_another_seed(capsys, tmp_
     assert (tables["20240"]["seed"], tables["777"]["seed"]) == (20240, 777)
 
 
-def test_the_validation_report_adds_the_policy_with_falls_near_chosen_axes_locked(capsys, tmp_path):
-    """`--lock AXES`: a column for the policy whose falls near those axes are held locked from their
-    start; locking every forward fall gives locked's head hits (all of them), not the policy's."""
+@pytest.mark.parametrize("column,args,bad", [
+    ("lock", ["--lock", "forward", "--lock-halfwidth", "180"], ["--lock", "sideways"]),
+    ("route", ["--route", "forward=locked", "--route-halfwidth", "180"], ["--route", "sideways=locked"]),
+])
+def test_the_validation_report_adds_the_policy_with_falls_near_chosen_axes_handed_to_locked(capsys, tmp_path, column, args, bad):
+    """`--lock AXES` (held locked from the start through the motors) and `--route AXIS=locked` (the
+    locked baseline itself): a column for the policy as a fall state machine; handing every
+    forward fall over gives locked's head hits (all of them), not the policy's, and the locked
+    column stays plain locked. A direction outside the four is refused, naming them."""
     import json
     from conftest import ROOT
     from safefall.reporting.validation import main
-    main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--lock", "forward", "--lock-halfwidth", "180",
-          "--json", str(tmp_path / "lock.json")])
-    assert "policy" in capsys.readouterr().out
-    rows = [r for r in json.loads((tmp_path / "lock.json").read_text())["rows"] if r["falls"]]
-    assert all(r["lock"] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
+    main([str(ROOT / "controllers" / "forward"), "--falls", "3", *args, "--json", str(tmp_path / "t.json")])
+    assert column in capsys.readouterr().out
+    rows = [r for r in json.loads((tmp_path / "t.json").read_text())["rows"] if r["falls"]]
+    assert all(r[column] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
     with pytest.raises(SystemExit, match=r"sideways.*valid choices"):
-        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--lock", "sideways"])
+        main([str(ROOT / "controllers" / "forward"), "--falls", "3", *bad])
 
 
-def test_the_validation_report_adds_the_policy_routing_falls_near_chosen_axes_to_other_controllers(capsys, tmp_path):
-    """`--route AXIS=TARGET`: a column for the policy as a fall state machine; routing every forward
-    fall to locked gives locked's head hits, not the policy's, and the locked column stays plain locked."""
-    import json
+def test_a_validation_route_is_given_as_axis_target_pairs():
     from conftest import ROOT
     from safefall.reporting.validation import main
-    main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "forward=locked", "--route-halfwidth", "180",
-          "--json", str(tmp_path / "route.json")])
-    assert "route" in capsys.readouterr().out
-    rows = [r for r in json.loads((tmp_path / "route.json").read_text())["rows"] if r["falls"]]
-    assert all(r["route"] == r["locked"] == 1.0 and r["policy"] < 1.0 for r in rows)  # measured: policy 0 of 3
-    with pytest.raises(SystemExit, match=r"sideways.*valid choices"):
-        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "sideways=locked"])
     with pytest.raises(SystemExit, match=r"AXIS=TARGET"):
         main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "left"])
