@@ -104,7 +104,7 @@ def test_a_named_direction_tests_a_policy_off_the_falls_it_was_trained_on(make_c
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("direction", ["forward", "backward"])
+@pytest.mark.parametrize("direction", ["forward", "backward", "any"])
 def test_a_shipped_controller_reproduces_its_results(make_cfg, direction):
     """controllers/<direction>/results.json is what `task=evaluate` gives on a clean checkout, case
     by case (impacts, head injury, rubric): python -m pytest -m slow. Exact on the machine that
