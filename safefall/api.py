@@ -108,8 +108,8 @@ def load_controller(path: str | Path, device: str = "cpu", mirror_average: bool 
     is refused: its controllers act in different envs (the backward one filters at 4.8 Hz), which
     one policy module cannot; so is a non-empty ``route``. ``evaluate`` runs it whole; ``route={}``
     loads its own policy alone."""
-    from safefall.reporting.evaluate import load_actor, mirror_averaged_actor, resolve_layers, resolve_mirror_average
-    from safefall.reporting.evaluate import folder_run_config
+    from safefall.reporting.evaluate import (folder_run_config, load_actor, mirror_averaged_actor, resolve_layers,
+                                             resolve_mirror_average)
 
     run = folder_run_config(path)
     routed = route if route is not None else (run.controller.get("route") if run is not None else None)

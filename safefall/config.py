@@ -24,7 +24,8 @@ from safefall.simulation.symmetry import MIRROR_INVARIANT
 from safefall.simulation.reward import RewardWeights
 from safefall.reporting.rubric import RubricConfig
 
-CONTROLLERS = ("locked", "freed", "policy")
+BASELINES = ("locked", "freed")  # the state of the art and the joints left free (section 4.2)
+CONTROLLERS = (*BASELINES, "policy")
 TASKS = ("train", "evaluate", "generalise", "noise", "summarise", "render")
 WANDB_MODES = ("offline", "online", "disabled")
 SAC_LOSSES = ("torchrl", "fused", "manual", "crossq")  # agent.loss
@@ -279,7 +280,7 @@ def _check_lock(group: str, directions: Any, halfwidth_deg: float | None) -> Non
         raise ConfigError(f"{group}.lock_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
 
 
-def _check_route(route: Any, halfwidth_deg: float | None) -> None:
+def check_route(route: Any, halfwidth_deg: float | None) -> None:
     """``controller.route`` maps fall axes to ``locked``, ``freed`` or an existing controller folder, and
     ``controller.route_halfwidth_deg`` is an angle in (0, 180]; None skips."""
     if route is not None and not isinstance(route, dict) and not OmegaConf.is_dict(route):
@@ -288,7 +289,7 @@ def _check_route(route: Any, halfwidth_deg: float | None) -> None:
     for axis, target in (route or {}).items():
         if axis not in DIRECTIONS:
             raise ConfigError(f"controller.route: unknown direction {axis!r}; valid choices: {list(DIRECTIONS)}")
-        if str(target) not in ("locked", "freed") and not Path(str(target)).exists():
+        if str(target) not in BASELINES and not Path(str(target)).exists():
             raise ConfigError(f"controller.route.{axis}={target!r}: no such controller folder; valid choices: "
                               "locked, freed, or a run directory / controller folder holding policy.pt")
     if halfwidth_deg is not None and not 0 < halfwidth_deg <= 180:
@@ -435,7 +436,7 @@ def validate(cfg: Any) -> None:
         raise ConfigError(f"controller.lock_directions hands the falls away from those axes to a trained policy; "
                           f"controller={cfg.controller.name} has none (use controller=policy checkpoint=PATH)")
     _check_lock("controller", cfg.controller.get("lock_directions"), cfg.controller.get("lock_halfwidth_deg"))
-    _check_route(cfg.controller.get("route"), cfg.controller.get("route_halfwidth_deg"))
+    check_route(cfg.controller.get("route"), cfg.controller.get("route_halfwidth_deg"))
     positive("task.control_hz", cfg.task.control_hz)
     positive("task.substeps", cfg.task.substeps)
     if cfg.device not in ("cpu", "cuda") and not str(cfg.device).startswith("cuda:"):

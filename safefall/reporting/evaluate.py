@@ -24,7 +24,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
-from safefall.config import as_dataclass, load_run_config
+from safefall.config import BASELINES, CONTROLLERS, as_dataclass, load_run_config
 from safefall.learning.factory import make_environment, zero_policy
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG, policy_observation_keys
 from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec, FixedFalls, arm_pose, degrees_off, load_falls, test_cases
@@ -214,10 +214,10 @@ def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_d
     ``route``: ``controller`` unchanged."""
     if not route:
         return controller
-    from safefall.config import _check_route
+    from safefall.config import check_route
 
     route = {str(axis): str(target) for axis, target in dict(route).items()}
-    _check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
+    check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
     routes = {axis: baseline_controller(target, stiffness, damping) if target in BASELINES
               else load_policy(target, device, route={}) for axis, target in route.items()}
     halfwidth = ROUTE_HALFWIDTH_DEG if halfwidth_deg is None else float(halfwidth_deg)
@@ -267,7 +267,7 @@ def make_controller(cfg: Any) -> Controller:
     ``checkpoint``; with ``controller.route``, a fall state machine over several (``with_route``)."""
     c = cfg.controller
     name = c.name
-    if name not in (*BASELINES, "policy"):
+    if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
     route, halfwidth = c.get("route"), c.get("route_halfwidth_deg")
     if name == "policy":
@@ -281,8 +281,6 @@ def _hold_gains(cfg: Any) -> tuple[float, float]:
     """The locked baseline's hold (``controller.stiffness`` / ``damping``; section 4.2's where unset)."""
     return float(cfg.controller.get("stiffness", HOLD_STIFFNESS)), float(cfg.controller.get("damping", HOLD_DAMPING))
 
-
-BASELINES = ("locked", "freed")
 
 
 def baseline_controller(name: str, stiffness: float = HOLD_STIFFNESS, damping: float = HOLD_DAMPING) -> Controller:

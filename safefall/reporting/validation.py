@@ -259,7 +259,7 @@ def _lock(args: Any) -> tuple[list[str], float | None] | None:
 
 def _route(args: Any) -> tuple[dict[str, str], float | None] | None:
     """``--route`` / ``--route-halfwidth`` as (axis -> target, half-width); None without ``--route``."""
-    from safefall.config import ConfigError, _check_route
+    from safefall.config import ConfigError, check_route
 
     if args.route is None:
         return None
@@ -269,7 +269,7 @@ def _route(args: Any) -> tuple[dict[str, str], float | None] | None:
                          "backward=controllers/backward,left=locked")
     route = dict(p.split("=") for p in pairs)
     try:
-        _check_route(route, args.route_halfwidth)
+        check_route(route, args.route_halfwidth)
     except ConfigError as err:
         raise SystemExit(f"--route: {err}") from None
     return route, args.route_halfwidth
