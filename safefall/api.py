@@ -167,9 +167,8 @@ def evaluate(policy: PolicyLike, direction: str = "forward", cases: Sequence[Fal
     cfg.task.control_hz = float(control_hz)
     cfg.task.substeps = 1
     if isinstance(policy, (str, Path)) and str(policy) in ("locked", "freed"):
-        cfg.controller.name = str(policy)
+        cfg.controller.name, cfg.controller.route, cfg.controller.route_halfwidth_deg = str(policy), route, route_halfwidth_deg
         controller = ev.make_controller(cfg)
-        controller = ev.with_route(controller, route, route_halfwidth_deg, device)
     elif from_folder:
         controller = ev.load_policy(policy, device, mirror_average, **layers, route=route,
                                     route_halfwidth_deg=route_halfwidth_deg)

@@ -218,3 +218,13 @@ def test_unreadable_fall_files_are_rejected(tmp_path):
     empty.write_text("{}")
     with pytest.raises(FallFileError, match="non-empty list"):
         load_falls(empty)
+
+
+def test_a_sensed_direction_falls_in_the_sector_of_the_nearest_axis_within_the_half_width():
+    from safefall.simulation.falls import nearest_axis
+
+    assert nearest_axis(350.0, ["forward", "left"], 45) == "forward"  # 10 deg off forward, across 0
+    assert nearest_axis(50.0, ["forward", "left"], 45) == "left"      # nearer left where sectors meet
+    assert nearest_axis(200.0, ["forward", "left"], 45) is None       # outside every sector
+    assert nearest_axis(float("nan"), ["forward"], 180) is None        # upright: no direction
+    assert nearest_axis(0.0, [], 180) is None

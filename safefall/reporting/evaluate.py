@@ -27,7 +27,7 @@ from torchrl.envs.utils import step_mdp
 from safefall.config import BASELINES, CONTROLLERS, as_dataclass, load_run_config
 from safefall.learning.factory import make_environment, zero_policy
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG, policy_observation_keys
-from safefall.simulation.falls import DIRECTIONS, FallsConfig, FallSpec, FixedFalls, arm_pose, degrees_off, load_falls, test_cases
+from safefall.simulation.falls import FallsConfig, FallSpec, FixedFalls, arm_pose, load_falls, nearest_axis, test_cases
 from safefall.simulation.impacts import summarise
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PART_NAMES, default_humanoid
 from safefall.simulation.reward import TERMS
@@ -85,9 +85,7 @@ class Controller:
         own = replace(self, routes={})
         groups: dict[str | None, list[int]] = {None: []}
         for i, d in enumerate(directions_deg):
-            off = {axis: degrees_off(d, DIRECTIONS[axis]) for axis in self.routes} if np.isfinite(d) else {}
-            axis = min(off, key=off.get) if off else None
-            groups.setdefault(axis if axis is not None and off[axis] <= self.route_halfwidth_deg else None, []).append(i)
+            groups.setdefault(nearest_axis(d, self.routes, self.route_halfwidth_deg), []).append(i)
         return [(own if axis is None else self.routes[axis], idx) for axis, idx in groups.items() if idx]
 
     @property
@@ -165,9 +163,14 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
 
 def folder_run_config(path: str | Path) -> Any:
     """The run configuration beside a policy: ``config.yaml`` in the folder ``path`` is or holds; None if absent."""
-    path = Path(path)
-    config = (path if path.is_dir() else path.parent) / "config.yaml"
+    config = policy_folder(path) / "config.yaml"
     return load_run_config(config) if config.is_file() else None
+
+
+def policy_folder(path: str | Path) -> Path:
+    """The folder of a policy: ``path`` itself, or the folder holding a ``policy.pt`` file."""
+    path = Path(path)
+    return path if path.is_dir() else path.parent
 
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
@@ -194,8 +197,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_ave
     controller.env_overrides = {**controller.env_overrides, **layers}
     run = folder_run_config(path)
     if route is None and run is not None:  # a folder's own route: its controller folders relative to it
-        folder = Path(path) if Path(path).is_dir() else Path(path).parent
-        route = {axis: str(target) if str(target) in BASELINES else str(folder / str(target))
+        route = {axis: str(target) if str(target) in BASELINES else str(policy_folder(path) / str(target))
                  for axis, target in (run.controller.get("route") or {}).items()}
     if route_halfwidth_deg is None and run is not None:
         route_halfwidth_deg = run.controller.get("route_halfwidth_deg")
@@ -268,7 +270,7 @@ def make_controller(cfg: Any) -> Controller:
     c = cfg.controller
     name = c.name
     if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; valid choices: ['freed', 'locked', 'policy']")
+        raise ValueError(f"unknown controller {name!r}; valid choices: {sorted(CONTROLLERS)}")
     route, halfwidth = c.get("route"), c.get("route_halfwidth_deg")
     if name == "policy":
         return load_policy(cfg.checkpoint, cfg.device, c.get("mirror_average"), c.get("rest_hold"),

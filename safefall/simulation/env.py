@@ -63,7 +63,7 @@ from torchrl.envs import EnvBase
 
 from safefall.simulation import reward as R
 from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
-from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, degrees_off
+from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, nearest_axis
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
                             PART_NAMES, Humanoid, PhysicsConfig, load_model)
@@ -374,7 +374,7 @@ class FallEnv(EnvBase):
 
     def _near_locked_axis(self, direction_deg: float) -> bool:
         """Whether ``direction_deg`` lies within ``lock_halfwidth_deg`` of a ``lock_directions`` axis."""
-        return any(degrees_off(direction_deg, DIRECTIONS[name]) <= self.lock_halfwidth_deg for name in self.lock_directions)
+        return nearest_axis(direction_deg, self.lock_directions, self.lock_halfwidth_deg) is not None
 
     # ---- step --------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

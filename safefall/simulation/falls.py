@@ -12,9 +12,10 @@ above, so +90 deg falls to the pilot's left. Forward falls are 0 +- 15 deg, back
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Protocol
+from typing import Any, Iterable, Mapping, Protocol
 
 import numpy as np
 import yaml
@@ -29,6 +30,17 @@ DIRECTIONS: dict[str, float] = {"forward": 0.0, "left": 90.0, "backward": 180.0,
 def degrees_off(direction_deg: float, axis_deg: float) -> float:
     """How far ``direction_deg`` lies from ``axis_deg`` around the circle, in [0, 180] deg."""
     return abs((direction_deg - axis_deg + 180.0) % 360.0 - 180.0)
+
+
+def nearest_axis(direction_deg: float, axes: Iterable[str], halfwidth_deg: float) -> str | None:
+    """The axis of ``axes`` (names in ``DIRECTIONS``) nearest ``direction_deg``, if it lies within
+    ``halfwidth_deg`` of it; None otherwise, and for a fall with no direction (nan): which sector of
+    a fall state machine (``env.lock_directions``, ``controller.route``) a sensed fall falls in."""
+    axes = list(axes)
+    if not axes or not math.isfinite(direction_deg):
+        return None
+    axis = min(axes, key=lambda a: degrees_off(direction_deg, DIRECTIONS[a]))
+    return axis if degrees_off(direction_deg, DIRECTIONS[axis]) <= halfwidth_deg else None
 
 
 #: The direction whose training falls cover the full circle (one policy for every direction).
