@@ -136,6 +136,8 @@ class AgentConfig:
     caps_sigma: float = 0.02  # CAPS spatial noise std, a fraction of each input's max |value| (Appendix A's 2 %)
     lr_decay_steps: int = 0  # not in the thesis: the actor's and critics' learning rates fall linearly over this many environment steps to agent.lr_decay_to of agent.lr / agent.critic_lr, then stay (0 = constant rates, Table 1)
     lr_decay_to: float = 0.1  # the learning rates' share left at agent.lr_decay_steps
+    priority_alpha: float = 0.0  # not in the thesis: prioritised replay (Schaul et al. 2016), transitions drawn with probability proportional to (|TD error| + 1e-6)^this (safefall/learning/replay.py, PriorityReplay); 0 = uniform replay (Table 1)
+    priority_beta: float = 0.4  # prioritised replay's importance-sampling exponent: each squared TD error is weighted by (N P(i))^-beta, over the minibatch's largest (Schaul et al.'s start value; 1 = unbiased)
 
 
 @dataclass
@@ -342,6 +344,9 @@ def validate(cfg: Any) -> None:
     if not 0 < a.lr_decay_to <= 1:
         raise ConfigError(f"agent.lr_decay_to={a.lr_decay_to!r} must be in (0, 1] (the learning rates' share left "
                           "at agent.lr_decay_steps)")
+    if not 0 <= a.priority_alpha <= 1 or not 0 <= a.priority_beta <= 1:
+        raise ConfigError(f"agent.priority_alpha={a.priority_alpha!r} and agent.priority_beta={a.priority_beta!r} must "
+                          "be in [0, 1] (priority_alpha 0 = uniform replay, as Table 1)")
     if (a.caps_temporal > 0 or a.caps_spatial > 0) and a.loss != "fused":
         raise ConfigError(f"agent.caps_temporal / agent.caps_spatial need agent.loss=fused (got agent.loss={a.loss!r}): "
                           "TorchRL's SACLoss and the manual loss have no smoothness term")
@@ -385,6 +390,9 @@ def validate(cfg: Any) -> None:
         if not Path(t.demos).is_file():
             raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
                               f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")
+        if a.priority_alpha > 0:
+            raise ConfigError("train.demos mixes two buffers in every minibatch; prioritised replay "
+                              "(agent.priority_alpha > 0) would weight only one of them: use one or the other")
     if t.get("mirror_fraction", 0.0):
         if not 0.0 < t.mirror_fraction <= 1.0:
             raise ConfigError(f"train.mirror_fraction={t.mirror_fraction} must be in [0, 1] (0 = off)")

@@ -47,6 +47,17 @@ from torchrl.objectives import LossModule
 from safefall.learning.replay import STEPS_KEY
 
 
+def td_loss(batch: TensorDictBase, error1: torch.Tensor, error2: torch.Tensor, scale: float = 1.0) -> torch.Tensor:
+    """Eq. 3.3's squared TD errors of the two Q-nets, averaged over the batch and summed, each weighted
+    by the batch's importance weights under prioritised replay (``priority_weight``); writes the
+    larger |TD error| per transition into the batch (``td_error``, the new priority), as TorchRL's
+    ``SACLoss`` does."""
+    weight = batch.get("priority_weight", None)
+    batch.set("td_error", torch.maximum(error1.detach().abs(), error2.detach().abs()))
+    squared = error1 ** 2 + error2 ** 2
+    return scale * (squared.mean() if weight is None else (weight * squared).mean())
+
+
 class FusedSACLoss(LossModule):
     """Actor, two Q-nets and, in v1, V and its Polyak target (in v2, ``value_net=None``, the
     Q-nets' own Polyak targets); ``forward`` returns the losses."""
@@ -132,7 +143,7 @@ class FusedSACLoss(LossModule):
             q2, q2_next = self.q2(both_obs, both_action).squeeze(-1).chunk(2)
             bootstrap = (torch.min(q1_next, q2_next) - alpha * next_log_prob).detach()
             q_target = reward + gamma * not_terminated * bootstrap
-            return ((q1 - q_target) ** 2).mean() + ((q2 - q_target) ** 2).mean()
+            return td_loss(batch, q1 - q_target, q2 - q_target)
         with torch.no_grad():
             if self.value is None:  # v2: y = r + gamma (min Q_tar(s', a') - alpha log pi(a'|s'))
                 next_action, next_log_prob, _ = self.sample(next_obs)
@@ -143,8 +154,8 @@ class FusedSACLoss(LossModule):
             q_target = reward + gamma * not_terminated * bootstrap
         # mean squared errors on TorchRL's scale (v1 halves their sum, v2 sums them; Adam makes the
         # constant factor irrelevant)
-        return (((self.q1(obs, action).squeeze(-1) - q_target) ** 2).mean()
-                + ((self.q2(obs, action).squeeze(-1) - q_target) ** 2).mean()) * (1.0 if self.value is None else 0.5)
+        return td_loss(batch, self.q1(obs, action).squeeze(-1) - q_target, self.q2(obs, action).squeeze(-1) - q_target,
+                       1.0 if self.value is None else 0.5)
 
     def _v_loss(self, obs: torch.Tensor, min_q: torch.Tensor, log_prob: torch.Tensor,
                 alpha: torch.Tensor) -> torch.Tensor:

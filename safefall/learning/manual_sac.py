@@ -164,17 +164,22 @@ class ManualSACLoss(FusedSACLoss):
         gamma = self.gamma if steps is None else self.gamma ** steps.squeeze(-1)
         q_target = reward + gamma * not_terminated * bootstrap
         # Eq. 3.3 on both Q-nets (on TorchRL's scale: v2 sums the two errors, v1 halves the sum)
+        # (prioritised replay: each squared error times its importance weight, td_error written back)
         weight = 1.0 if v2 else 0.5
+        importance = batch.get("priority_weight", None)
         x = torch.cat([obs, action], -1)
         loss_q = torch.zeros((), dtype=obs.dtype)
-        obs_parts = []
+        obs_parts, td_error = [], None
         for q in self._q:
             first, obs_part = q.first_layer(obs, action)
             obs_parts.append(obs_part)
             value, inputs = q.forward(x, first)
             error = value.squeeze(-1) - q_target
-            loss_q += weight * error.square().mean()
-            q.backward(inputs, (2 * weight / n) * error.unsqueeze(-1), weights=True)
+            td_error = error.abs() if td_error is None else torch.maximum(td_error, error.abs())
+            weighted = error if importance is None else importance * error
+            loss_q += weight * (weighted * error).mean()
+            q.backward(inputs, (2 * weight / n) * weighted.unsqueeze(-1), weights=True)
+        batch.set("td_error", td_error)
         # one policy sample: Eq. 3.8 through min(Q1, Q2) at it, Eq. 3.5's target (v1), Eq. 3.9
         new_action, log_prob, (a_inputs, raw, scale, eps, t) = self._policy(obs, keep=True)
         (q1, in1), (q2, in2) = [q.forward(None, q.first_layer(obs, new_action, part)[0])

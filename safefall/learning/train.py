@@ -39,8 +39,8 @@ from safefall.learning.factory import (fall_input_scale, gym_input_scale, make_c
 from safefall.learning.demos import MixedSampler, demo_buffer, demo_split
 from safefall.learning.logger import Logger, Progress
 from safefall.reporting.plots import evaluation_figures
-from safefall.learning.replay import (MirrorAugmentation, RewardRewritingWriter, buffer_state, load_buffer_state,
-                                     make_replay_buffer)
+from safefall.learning.replay import (MirrorAugmentation, RewardRewritingWriter, buffer_state, is_prioritised,
+                                     load_buffer_state, make_replay_buffer, sample_prioritised, update_priorities)
 from safefall.simulation.env import policy_observation_keys
 from safefall.simulation.symmetry import action_mirror, observation_mirror
 from safefall.simulation.reward import TERMS
@@ -90,9 +90,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         humanoid = env.base_env.humanoid
         mirror = MirrorAugmentation(observation_mirror(humanoid, policy_observation_keys(bool(cfg.env.observe_arms))),
                                     action_mirror(humanoid), float(cfg.train.mirror_fraction))
-    buffer = make_replay_buffer(cfg.agent.buffer_size, n_online, writer, transform=mirror)
+    buffer = make_replay_buffer(cfg.agent.buffer_size, n_online, writer, transform=mirror,
+                                priority_alpha=float(cfg.agent.get("priority_alpha", 0.0)),
+                                priority_beta=float(cfg.agent.get("priority_beta", 0.4)))
     keep = STORED_KEYS + (EPISODE_KEYS if writer is not None else ()) + (REWRITE_KEYS if rewrite else ())
     sampler, demo_info = buffer, None  # what each update's minibatch comes from
+    prioritised = is_prioritised(buffer)
     if use_demos:
         demos, kept, offered = demo_buffer(cfg, keep, make_writer(), seed=cfg.seed + 7919, batch_size=n_demo)
         sampler = MixedSampler(buffer, demos)
@@ -158,7 +161,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
             lr_decay.apply(state["frames"])
             for _ in range(n_updates):
-                out = update(sampler.sample().to(device))
+                if prioritised:  # the batch carries its importance weights; the loss writes back td_error
+                    batch, index = sample_prioritised(buffer)
+                    out = update(batch := batch.to(device))
+                    update_priorities(buffer, index, batch)
+                else:
+                    out = update(sampler.sample().to(device))
                 average.update()
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0.0) + v
