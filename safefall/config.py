@@ -497,3 +497,7 @@ def validate(cfg: Any) -> None:
         if not 0.0 <= e.falls[key] <= 1.0:
             raise ConfigError(f"env.falls.{key}={e.falls[key]} must be in [0, 1]")
     positive("env.falls.named_arms_jitter_deg", e.falls.named_arms_jitter_deg, strict=False)
+    positive("env.falls.strength_curriculum_steps", e.falls.get("strength_curriculum_steps", 0), strict=False)
+    if not 0.0 < e.falls.get("strength_curriculum_start", 0.25) <= 1.0:
+        raise ConfigError(f"env.falls.strength_curriculum_start={e.falls.strength_curriculum_start} must be in (0, 1] "
+                          "(the share of each strength range the curriculum's first falls draw from)")

@@ -13,7 +13,7 @@ from torchrl.envs.libs.gym import GymEnv
 from safefall.simulation.actuation import MotorConfig
 from safefall.config import as_dataclass, fall_sampler
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG, FallEnv, policy_observation_keys
-from safefall.simulation.falls import MIX_FRACTIONS, FallSource
+from safefall.simulation.falls import CURRICULUM_KEYS, MIX_FRACTIONS, FallSource
 from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
 from safefall.simulation.probe import cached_input_scale, probe_input_scale
 from safefall.simulation.reward import TERMS, RewardWeights
@@ -71,7 +71,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
 
 #: ``env.falls`` keys that change only which training and validation falls are drawn, not the env
 #: (the probe ignores them).
-TRAINING_ONLY_FALL_KEYS = (*MIX_FRACTIONS, "named_arms_jitter_deg")
+TRAINING_ONLY_FALL_KEYS = (*MIX_FRACTIONS, "named_arms_jitter_deg", *CURRICULUM_KEYS)
 
 
 def fall_input_scale(env_cfg: Any, seed: int = 0, cache_dir: str | None = None) -> torch.Tensor:

@@ -60,8 +60,9 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     # ---- environment and agent ------------------------------------------------------------
     if fall:
-        sampler = fall_sampler(cfg.direction.name, cfg.env)
-        env = make_environment(cfg.env, sampler, episode_sums=True, record_head_acceleration=False, seed=cfg.seed)
+        falls = fall_sampler(cfg.direction.name, cfg.env)  # the training falls (and their strength curriculum)
+        falls.set_progress(0)
+        env = make_environment(cfg.env, falls, episode_sums=True, record_head_acceleration=False, seed=cfg.seed)
         input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)
     else:
@@ -135,6 +136,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
+    if fall:
+        falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
     collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch),
                                total_frames=max(remaining, 1),
                                init_random_frames=max(0, int(cfg.train.init_random_steps) - state["frames"]),
@@ -154,6 +157,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     for data in collector or ():
         frames = data.batch_size.numel()
         state["frames"] += frames
+        if fall:
+            falls.set_progress(state["frames"])  # the next resets' fall strength (env.falls.strength_curriculum_*)
         _episode_stats(data, fall, window, state)
         buffer.extend(data.reshape(-1).select(*keep).to("cpu"))
         if state["frames"] >= cfg.train.init_random_steps and len(buffer) >= cfg.agent.batch_size:
@@ -183,6 +188,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                ups=(state["updates"] - updates_log) / max(now - t_log, 1e-9))
             if lr_decay.steps > 0:
                 metrics["train/lr_factor"] = lr_decay.factor(state["frames"])
+            if fall and falls.curriculum_steps > 0:
+                metrics["train/fall_strength_share"] = falls.strength_share
             logger.log(metrics, step=state["frames"])
             progress.write(_one_line(metrics, state))
             sums, n_logged, last_log = {}, 0, state["frames"]

@@ -69,10 +69,14 @@ class FallsConfig:
     strength_diagonal_fraction: float = 0.0  # share of training/validation falls with tilt, speed, angular speed at one quantile (not in 4.1.2)
     named_arms_fraction: float = 0.0  # share of training/validation falls with the arms near T0's, T_AS's or T_AB's pose (not in 4.1.2)
     named_arms_jitter_deg: float = 10.0  # those falls move every upper-body joint by U(-this, this) deg
+    strength_curriculum_steps: int = 0  # not in 4.1.2: a curriculum over fall strength, the top of the tilt, speed and angular-speed ranges rising linearly from strength_curriculum_start of their width to all of it over this many training steps (validation falls keep the full ranges); 0 = off
+    strength_curriculum_start: float = 0.25  # the share of each strength range's width the curriculum's first falls draw from (its bottom end up)
 
 
 #: The ``FallsConfig`` shares of training and validation falls drawn off 4.1.2's uniform ranges (all 0 by default).
 MIX_FRACTIONS = ("arms_back_fraction", "strength_diagonal_fraction", "named_arms_fraction")
+#: The ``FallsConfig`` keys of the strength curriculum, which only the training sampler follows.
+CURRICULUM_KEYS = ("strength_curriculum_steps", "strength_curriculum_start")
 
 
 @dataclass(frozen=True)
@@ -228,6 +232,14 @@ class FallSampler:
       poses (``mid``, ``side``, ``back``: T0's, T_AS's and T_AB's arms, one of the three at random),
       every co-contracted joint moved by U(-j, j) degrees, j = ``named_arms_jitter_deg``, within
       its range. Uniform draws over nine joints almost never come near a named pose.
+
+    And one over training time, ``strength_curriculum_steps`` (the issue's "a curriculum over fall
+    strength"): the training loop reports its environment steps to :meth:`set_progress`, and until
+    then tilt, speed and angular speed are drawn from the bottom ``strength_share`` of their ranges,
+    rising linearly from ``strength_curriculum_start`` to 1. The weaker falls come first, so the
+    policy learns to land a fall it can save before the strongest of 4.1.2, where the forward
+    controllers still hit the head with the arms at the side or behind (the sweep's strengths 5-7).
+    A sampler nobody reports progress to (validation, the probe, the reports) draws the full ranges.
     """
 
     def __init__(self, direction: str, falls: FallsConfig | None = None, randomise_mass: bool = True):
@@ -249,6 +261,20 @@ class FallSampler:
         self._named_poses = [arm_pose(p) for p in ARM_POSES]
         self._arm_ranges = joint_ranges_deg(COCONTRACTED_JOINTS)
         self._back_ranges = {j: (min(mid, back), max(mid, back)) for j, (mid, back) in shoulder_back_halves().items()}
+        self.curriculum_steps = int(falls.strength_curriculum_steps)
+        self.curriculum_start = float(falls.strength_curriculum_start)
+        if self.curriculum_steps < 0 or not 0.0 < self.curriculum_start <= 1.0:
+            raise ValueError(f"strength_curriculum_steps must be >= 0 (0 = off) and strength_curriculum_start in (0, 1], "
+                             f"got {self.curriculum_steps} and {self.curriculum_start}")
+        self.strength_share = 1.0  # of each strength range's width, from its bottom end (set_progress)
+
+    def set_progress(self, steps: int) -> float:
+        """Training has taken ``steps`` environment steps: set (and return) the share of the strength
+        ranges the next falls draw from (1 once the curriculum is over, or without one)."""
+        if self.curriculum_steps > 0:
+            done = min(1.0, max(0.0, steps / self.curriculum_steps))
+            self.strength_share = self.curriculum_start + (1.0 - self.curriculum_start) * done
+        return self.strength_share
 
     def sample(self, rng: np.random.Generator, count: int, slots: np.ndarray | None = None) -> list[FallSpec]:
         r = self.ranges
@@ -259,11 +285,12 @@ class FallSampler:
             if self.arms_back_fraction > 0.0 and rng.random() < self.arms_back_fraction:
                 arms.update({j: float(rng.uniform(lo, hi)) for j, (lo, hi) in self._back_ranges.items()})
             direction = float(self.axis_deg + rng.uniform(-self.halfwidth_deg, self.halfwidth_deg))
-            strength = [float(rng.uniform(*rng_range)) for rng_range in (r.tilt_deg, r.velocity_mps,
-                                                                         r.angular_velocity_radps)]
+            share = self.strength_share  # 1 draws as 4.1.2 (and as every seed did before the curriculum)
+            strength = [float(rng.uniform(lo, lo + share * (hi - lo)) if share < 1.0 else rng.uniform(lo, hi))
+                        for lo, hi in (r.tilt_deg, r.velocity_mps, r.angular_velocity_radps)]
             if self.strength_diagonal_fraction > 0.0 and rng.random() < self.strength_diagonal_fraction:
                 u = float(rng.random())
-                strength = [lo + u * (hi - lo) for lo, hi in (r.tilt_deg, r.velocity_mps, r.angular_velocity_radps)]
+                strength = [lo + u * share * (hi - lo) for lo, hi in (r.tilt_deg, r.velocity_mps, r.angular_velocity_radps)]
             if self.named_arms_fraction > 0.0 and rng.random() < self.named_arms_fraction:
                 pose = self._named_poses[int(rng.integers(len(self._named_poses)))]
                 j = self.named_arms_jitter_deg
