@@ -228,3 +228,29 @@ def test_a_sensed_direction_falls_in_the_sector_of_the_nearest_axis_within_the_h
     assert nearest_axis(200.0, ["forward", "left"], 45) is None       # outside every sector
     assert nearest_axis(float("nan"), ["forward"], 180) is None        # upright: no direction
     assert nearest_axis(0.0, [], 180) is None
+
+
+def test_the_strength_curriculum_draws_from_the_bottom_share_of_each_strength_range():
+    """env.falls.strength_curriculum_*: at step 0 the falls come from the bottom quarter of the tilt,
+    speed and angular-speed ranges, halfway through from the bottom 5/8, after it from all of them."""
+    sampler = FallSampler("forward", FallsConfig(strength_curriculum_steps=1000, strength_curriculum_start=0.25))
+    rng = np.random.default_rng(0)
+    for steps, share in ((0, 0.25), (500, 0.625), (4000, 1.0)):
+        assert sampler.set_progress(steps) == share
+        falls = sampler.sample(rng, 400)
+        for key, (lo, hi) in (("tilt_deg", (5.0, 15.0)), ("velocity_mps", (0.3, 0.5)),
+                              ("angular_velocity_radps", (0.6, 1.0))):
+            values = [getattr(f, key) for f in falls]
+            top = lo + share * (hi - lo)
+            assert min(values) >= lo and max(values) <= top and max(values) > top - 0.05 * (hi - lo), (steps, key)
+
+
+def test_without_progress_reports_a_curriculum_sampler_draws_every_seed_as_before():
+    plain, curriculum = FallSampler("forward"), FallSampler("forward", FallsConfig(strength_curriculum_steps=1000))
+    assert plain.sample(np.random.default_rng(3), 5) == curriculum.sample(np.random.default_rng(3), 5)
+
+
+def test_a_curriculum_start_outside_zero_to_one_is_refused(make_cfg):
+    from safefall.config import ConfigError, validate
+    with pytest.raises(ConfigError, match="strength_curriculum_start"):
+        validate(make_cfg("env.falls.strength_curriculum_start=0"))

@@ -111,3 +111,33 @@ def test_the_sequential_order_is_refused_at_the_update_too():
     loss, target, cfg = _loss()
     with pytest.raises(ValueError, match="update_order=sequential"):
         make_update(loss, make_optimizer(loss, cfg), target, order="sequential")
+
+
+@pytest.mark.parametrize("version", ["v1", "v2"])
+def test_hand_written_gradients_equal_autograds_under_importance_weights(version):
+    """Prioritised replay (agent.priority_alpha): each squared TD error weighted by priority_weight,
+    by hand as by autograd, and both write the same td_error back into the batch."""
+    torch.manual_seed(0)
+    loss, _, _ = _loss(version=version)
+    batch = _batch().set("priority_weight", torch.rand(16) * 0.9 + 0.1)
+    torch.manual_seed(1)
+    out, reference = _autograd_gradients(loss, batch)
+    td_autograd = batch["td_error"].clone()
+    torch.manual_seed(1)
+    manual = loss.write_gradients(batch)
+    for name, p in loss.named_parameters():
+        if name in reference:
+            assert torch.allclose(p.grad, reference[name], rtol=1e-4, atol=1e-6 * reference[name].abs().max()), name
+    assert torch.allclose(manual["loss_qvalue"], out["loss_qvalue"].detach(), rtol=1e-5)
+    assert torch.allclose(batch["td_error"], td_autograd, rtol=1e-5) and td_autograd.shape == (16,)
+
+
+def test_unit_importance_weights_are_uniform_replay():
+    torch.manual_seed(0)
+    loss, _, _ = _loss(version="v2")
+    batch = _batch()
+    torch.manual_seed(1)
+    plain = loss.write_gradients(batch)["loss_qvalue"]
+    torch.manual_seed(1)
+    weighted = loss.write_gradients(batch.clone().set("priority_weight", torch.ones(16)))["loss_qvalue"]
+    assert torch.allclose(plain, weighted)

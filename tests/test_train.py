@@ -209,6 +209,40 @@ def test_the_fused_manual_and_crossq_losses_train_checkpoint_and_resume(make_cfg
         assert int(saved["q2.mlp.1.num_batches_tracked"]) == results["train"]["updates"]
 
 
+@pytest.mark.parametrize("loss", ["manual", "torchrl"])
+def test_prioritised_replay_trains_on_the_losses_td_errors_and_resumes_with_its_priorities(make_cfg, tmp_path,
+                                                                                            keep_built, loss):
+    """agent.priority_alpha=0.6: the updates rewrite the priorities of what they drew, and the run
+    resumes from its checkpoint with them (TorchRL's SACLoss writes td_error as the fused ones do)."""
+    built = keep_built("make_replay_buffer")
+    run = tmp_path / "run"
+    run.mkdir()
+    args = (f"agent.loss={loss}", "agent.version=v2", "agent.priority_alpha=0.6", "train.evaluate_at_end=false")
+    train(make_cfg(*small(tmp_path, *args, "train.steps=150")), run)
+    q = built["make_replay_buffer"].sampler._q.view(-1)[:len(built["make_replay_buffer"])]
+    assert len(q.unique()) > 10  # priorities from TD errors, not all the max priority new transitions get
+    saved = load(run / "checkpoints" / "last.pt")["replay_buffer"]["_sampler"]
+    assert torch.equal(saved["q"], q[:len(saved["q"])])
+    results = train(make_cfg(*small(tmp_path, *args, "train.steps=300", "resume=true")), run)
+    assert results["train"]["steps"] == 300
+
+
+def test_the_strength_curriculum_starts_with_weak_training_falls_and_validates_on_the_full_ranges(make_cfg, tmp_path,
+                                                                                                  keep_built):
+    """env.falls.strength_curriculum_steps: the training sampler's share of the strength ranges grows
+    with the run's environment steps, and the validation falls are 4.1.2's whole ranges."""
+    built = keep_built("fall_sampler")
+    run = tmp_path / "run"
+    run.mkdir()
+    train(make_cfg(*small(tmp_path, "env.falls.strength_curriculum_steps=600", "env.falls.strength_curriculum_start=0.2",
+                          "train.steps=150", "train.evaluate_at_end=false")), run)
+    share = built["fall_sampler"].strength_share
+    assert 0.2 < share < 0.2 + 0.8 * 200 / 600
+    from safefall.reporting.validation import validation_falls
+    cfg = make_cfg(*small(tmp_path, "env.falls.strength_curriculum_steps=600"))
+    assert max(f.tilt_deg for f in validation_falls("forward", cfg.env.falls, 64, 20240)) > 5.0 + 0.9 * 10.0
+
+
 @pytest.mark.parametrize("loss", ["fused", "torchrl"])
 def test_the_sequential_update_order_steps_every_network_once_per_update(make_cfg, tmp_path, loss):
     """agent.update_order=sequential: two Adam steps per update, each moving only its own networks."""
