@@ -4,7 +4,8 @@
 
 "safefall" (``agent.loss=torchrl``), "fused" (``agent.loss=fused``) and, with ``--compile``,
 "compiled" (``agent.compile=true``) and, with ``--crossq``, "crossq" (``agent.loss=crossq``, timed against
-"manual v2", the forward preset's update) are exactly what ``safefall.learning.train`` does per update: sample a
+"manual v2", the forward preset's update) and, with ``--prioritised``, prioritised replay against uniform
+(``agent.priority_alpha=0.6``, manual v2, a 10^6 buffer) are exactly what ``safefall.learning.train`` does per update: sample a
 batch from the replay buffer (TorchRL ``ReplayBuffer``), the loss forward (``SACLoss`` v1, or
 ``safefall/learning/fused_sac.py``), one backward, one Adam step, the Polyak update. "bare" is the same SAC
 v1 update written in plain PyTorch on the same networks (the actor, two Q-nets, value and value
@@ -27,7 +28,7 @@ from torchrl.data import Bounded
 
 from safefall.learning.agent import LOG_STD_MAX, LOG_STD_MIN, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import AgentConfig
-from safefall.learning.replay import make_replay_buffer
+from safefall.learning.replay import make_replay_buffer, sample_prioritised, update_priorities
 from safefall.learning.train import make_update
 
 OBS, ACT = 97, 8
@@ -41,19 +42,28 @@ def fake_transitions(n: int) -> TensorDict:
 
 
 def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False, loss_kind: str = "torchrl",
-                  version: str | None = None) -> float:
+                  version: str | None = None, priority_alpha: float = 0.0) -> float:
     cfg = OmegaConf.merge(cfg, {"loss": loss_kind, **({"version": version} if version else {})})
     actor, qvalue, value = make_sac_agent(Bounded(-1, 1, shape=(ACT,)), torch.ones(OBS), cfg)
     loss, target = make_loss_module(actor, qvalue, value, cfg, ACT, 0.0)
     opt = make_optimizer(loss, cfg)
-    rb = make_replay_buffer(cfg.buffer_size, cfg.batch_size)
+    rb = make_replay_buffer(cfg.buffer_size, cfg.batch_size, priority_alpha=priority_alpha)
     rb.extend(data)
     update = make_update(loss, opt, target, compile=compile)
+
+    def step():  # what the training loop does per update, prioritised or not
+        if priority_alpha > 0:
+            batch, index = sample_prioritised(rb)
+            update(batch)
+            update_priorities(rb, index, batch)
+        else:
+            update(rb.sample())
+
     for _ in range(10):  # with compile: the compilation itself (~1 min), not timed
-        update(rb.sample())
+        step()
     t = time.perf_counter()
     for _ in range(updates):
-        update(rb.sample())
+        step()
     return (time.perf_counter() - t) / updates
 
 
@@ -145,9 +155,23 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time agent.compile=true (compiles ~1 min each)")
     parser.add_argument("--crossq", action="store_true",
                         help="also time agent.loss=crossq against agent.loss=manual, both SAC v2 (no V; crossq has no targets)")
+    parser.add_argument("--prioritised", action="store_true",
+                        help="only time agent.priority_alpha=0.6 against uniform replay, agent.loss=manual v2, in a "
+                             "10^6-transition buffer holding --held (the forward preset's buffer)")
+    parser.add_argument("--held", type=int, default=500000)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.prioritised:
+        data = fake_transitions(args.held)
+        print(f"threads={args.threads} batch={args.batch_size} updates={args.updates} held={args.held} of 10^6")
+        print(f"{'units':>5s} {'uniform ms':>11s} {'prioritised ms':>15s} {'ratio':>6s}")
+        for units in args.units:
+            cfg = OmegaConf.structured(AgentConfig(hidden_units=units, batch_size=args.batch_size, buffer_size=10**6))
+            uniform = time_safefall(cfg, data, args.updates, loss_kind="manual", version="v2")
+            prioritised = time_safefall(cfg, data, args.updates, loss_kind="manual", version="v2", priority_alpha=0.6)
+            print(f"{units:5d} {uniform * 1e3:11.2f} {prioritised * 1e3:15.2f} {prioritised / uniform:6.2f}", flush=True)
+        return
     data = fake_transitions(20000)
     print(f"threads={args.threads} batch={args.batch_size} updates={args.updates}")
     print(f"{'units':>5s} {'safefall ms':>12s} {'bare ms':>8s} {'ratio':>6s} {'fused ms':>9s} {'ratio':>6s}"
