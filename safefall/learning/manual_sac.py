@@ -10,8 +10,9 @@ parameters, optimiser and Polyak update as ``agent.loss=fused``, the same random
 same order, so a seeded update writes the gradients autograd would (``tests/test_manual_sac.py``).
 
 What it covers is what the fall controllers train with: v1 and v2, n-step targets, the joint
-update order, ``agent.normalise_inputs``. LayerNorm critics, CAPS, the sequential order and
-``torch.compile`` need the fused loss; ``make_loss_module`` refuses them here by name.
+update order, ``agent.normalise_inputs``, prioritised replay's importance weights. LayerNorm
+critics, CAPS, the sequential order and ``torch.compile`` need the fused loss;
+``make_loss_module`` refuses them here by name.
 """
 
 from __future__ import annotations
