@@ -467,8 +467,12 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
 
 def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learner(make_cfg):
     """preset=fast direction=forward (controllers/forward, corrected simulation): 4.1.2's uniform
-    falls, no mixes; the textbook SAC v2 learner of issue 16; the rewriting stays the thesis's."""
+    falls, no mixes, with a curriculum over their strength that ends at 300,000 steps (not in the
+    thesis); the textbook SAC v2 learner of issue 16; the rewriting stays the thesis's."""
     fast, thesis = make_cfg("preset=fast"), make_cfg()
+    assert (fast.env.falls.strength_curriculum_steps, fast.env.falls.strength_curriculum_start) == (300_000, 0.25)
+    assert thesis.env.falls.strength_curriculum_steps == 0
+    fast.env.falls.strength_curriculum_steps = 0
     assert fast.env.falls == thesis.env.falls
     assert (fast.agent.version, fast.agent.lr, fast.agent.critic_lr, fast.agent.buffer_size) == ("v2", 3e-4, 1e-3, 1_000_000)
     for key in ("alpha_lr", "gamma", "tau", "rewrite", "rewrite_lambda", "rewrite_horizon", "input_scaled_init"):
@@ -477,8 +481,11 @@ def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learne
 
 def test_fast_any_preset_is_the_forward_configuration_for_longer_with_the_mirror(make_cfg):
     """preset=fast direction=any (issue 18) trains forward's learner and reward over the full
-    circle, for up to issue 18's 120 minutes instead of 55, with half of every minibatch mirrored."""
+    circle, for up to issue 18's 120 minutes instead of 55, with half of every minibatch mirrored,
+    and without forward's strength curriculum, which was measured on forward alone."""
     whole, forward = make_cfg("preset=fast", "direction=any"), make_cfg("preset=fast")
+    assert (whole.env.falls.strength_curriculum_steps, forward.env.falls.strength_curriculum_steps) == (0, 300_000)
+    whole.env.falls.strength_curriculum_steps = forward.env.falls.strength_curriculum_steps
     assert whole.agent == forward.agent and whole.env == forward.env
     assert 55 < whole.train.time_limit_min <= 120
     assert (forward.train.mirror_fraction, whole.train.mirror_fraction) == (0.0, 0.5)
@@ -489,8 +496,11 @@ def test_fast_any_preset_is_the_forward_configuration_for_longer_with_the_mirror
 @pytest.mark.parametrize("direction", ["left", "right"])
 def test_fast_sideways_presets_are_the_forward_configuration(make_cfg, direction):
     """preset=fast direction=left/right (issue 18's directional sideways controllers) train
-    forward's learner, reward and time limit, so they compare with controllers/forward as equals."""
+    forward's learner, reward and time limit, so they compare with controllers/forward as equals; the
+    strength curriculum stays forward's alone, as their runs trained without it."""
     side, forward = make_cfg("preset=fast", f"direction={direction}"), make_cfg("preset=fast")
+    assert side.env.falls.strength_curriculum_steps == 0
+    side.env.falls.strength_curriculum_steps = forward.env.falls.strength_curriculum_steps
     assert side.agent == forward.agent and side.env == forward.env and side.train == forward.train
     assert side.direction.name == direction
 

@@ -28,3 +28,6 @@ defaults:
 train:
   time_limit_min: 105     # issue 18 allows 120 per seed on this machine, two runs side by side
   mirror_fraction: 0.5    # not in the thesis (safefall/simulation/symmetry.py); 0 trains without it
+env:
+  falls:
+    strength_curriculum_steps: 0  # forward's curriculum over fall strength (2026-12-22) is not measured here: this direction's runs trained without it

@@ -7,9 +7,11 @@
 # gradients without autograd), on 2 x 128 networks; eight falls stepped together and one update per
 # four steps, so the run spends its minutes on more falls (docs/experiments.md, "more falls per
 # update"). Two things here are not in the thesis: the torso-tilt cost (a reward term) and the policy
-# average (it changes only which policy is validated and shipped, not training). The falls are
-# 4.1.2's uniform ones, the distribution the controllers are judged on; the fall mixes that
-# trained the v1 controller are off (env.falls.*_fraction, docs/experiments.md).
+# average (it changes only which policy is validated and shipped, not training), and a curriculum
+# over fall strength (training falls start in the bottom quarter of 4.1.2's tilt, speed and angular
+# speed ranges and reach the whole ranges at 300,000 steps). Validation falls, test cases and
+# reports are 4.1.2's uniform ones, the distribution the controllers are judged on; the fall mixes
+# that trained the v1 controller are off (env.falls.*_fraction, docs/experiments.md).
 agent:
   loss: manual            # the fused SAC objectives with hand-written gradients (safefall/learning/manual_sac.py): 1.22x the steps of agent.loss=fused
   version: v2             # Haarnoja et al. 2018b: twin target Q-nets, no V (Table 1's v1: agent.version=v1)
@@ -20,8 +22,11 @@ agent:
   policy_average_tau: 5.0e-05  # validate and ship a Polyak average of the actor (time constant 20,000 updates)
 train:
   updates_per_step: 0.25  # one update per four environment steps: 840,000 steps (4,200 falls) in 55 min, where 0.5 with 4 falls took 488,000
-  time_limit_min: 55      # two runs side by side: 840,000-850,000 steps on the 2026-12-17 machine, 1.0-1.44 million on the faster 2026-12-21 one (controllers/forward: seed 0 there)
+  time_limit_min: 55      # two runs side by side: 840,000-850,000 steps on the 2026-12-17 machine, 1.0-1.44 million on the faster 2026-12-21 one, 1.14 million on 2026-12-22's (controllers/forward: seed 2 there)
 env:
   num_envs: 8             # falls stepped together (preset/fast.yaml: 4)
+  falls:
+    strength_curriculum_steps: 300000  # not in the thesis: unseen uniform falls 0.21 / 0.28 / 0.12 over three seeds, against 0.20-0.34 of seven runs without (docs/experiments.md, "prioritised replay, and a curriculum")
+    strength_curriculum_start: 0.25    # the share of each strength range drawn at step 0
   reward:
     upright: 0.1          # -0.1 (1 - cos tilt) per control step ("U10")

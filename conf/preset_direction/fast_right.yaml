@@ -8,3 +8,6 @@
 defaults:
   - fast_forward
   - _self_
+env:
+  falls:
+    strength_curriculum_steps: 0  # forward's curriculum over fall strength (2026-12-22) is not measured here: this direction's runs trained without it

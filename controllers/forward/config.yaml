@@ -20,6 +20,8 @@ env:
   rest_hold_dwell_s: 0.0
   rest_hold_rate_radps: null
   rest_hold_min_tilt_deg: null
+  lock_directions: []
+  lock_halfwidth_deg: 37.5
   motor:
     envelope: true
     no_load_speed_radps: 10.0
@@ -65,6 +67,8 @@ env:
     strength_diagonal_fraction: 0.0
     named_arms_fraction: 0.0
     named_arms_jitter_deg: 10.0
+    strength_curriculum_steps: 300000
+    strength_curriculum_start: 0.25
   reward:
     impact: 3.0e-06
     energy: 2.0
@@ -77,6 +81,7 @@ env:
     range_end_margin_deg: 1.0
     joint_speed: 0.0
     action_rate: 0.0
+    trunk_rotation: 0.0
 direction:
   name: forward
   min_entropy: 0.0
@@ -87,6 +92,10 @@ controller:  # how the shipped controller acts: the policy averaged with its mir
   damping: 2.5
   mirror_average: true
   rest_hold: null
+  lock_directions: null
+  lock_halfwidth_deg: null
+  route: null
+  route_halfwidth_deg: null
 task:
   name: train
   control_hz: 1000.0
@@ -123,6 +132,8 @@ agent:
   caps_sigma: 0.02
   lr_decay_steps: 0
   lr_decay_to: 0.1
+  priority_alpha: 0.0
+  priority_beta: 0.4
 train:
   steps: 3000000
   time_limit_min: 55.0
@@ -151,7 +162,7 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 0
+seed: 2
 device: cpu
 threads: 1
 resume: false
