@@ -4,7 +4,7 @@
 # larger batch, four falls stepped together and one update per four environment steps, so the
 # 1-core update (~19 ms) is spent on four times as much fresh data. 50 minutes of wall-clock per
 # controller, two controllers side by side (threads=1 each), validated every 40,000 steps.
-# Each direction adds its own part: conf/preset_direction/fast_forward.yaml (controllers/forward) and
+# Each direction adds its own part: conf/preset_direction/fast_forward.yaml (controllers/forward; any, left and right share its fast_learner.yaml) and
 # fast_backward.yaml (controllers/backward: forward's learner without its torso-tilt cost, 55 minutes).
 agent:
   hidden_units: 256

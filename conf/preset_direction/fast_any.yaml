@@ -1,6 +1,6 @@
 # @package _global_
 # The fast preset's any-direction specialisation (composed after preset/fast.yaml when
-# direction=any; see conf/config.yaml): the forward part (fast_forward.yaml) with issue 18's longer
+# direction=any; see conf/config.yaml): the forward part's learner and reward (fast_learner.yaml, without forward's strength curriculum) with issue 18's longer
 # time limit. Forward's configuration rather than backward's because it takes twice the steps per
 # minute, and one policy for the whole circle has four directions' worth of falls to learn.
 # Validation draws its 256 falls over the full circle. The first two seeds (controllers/curves/any-v2/)
@@ -23,11 +23,8 @@
 # pilot's sagittal plane) is on: its three seeds read 0.28 / 0.35 / 0.31 of unseen falls against this
 # configuration's 0.39 / 0.42 without it (seeds 0 / 1; controllers/curves/any-v2/mirror0.5-seed*/, e8-seed*/).
 defaults:
-  - fast_forward
+  - fast_learner
   - _self_
 train:
   time_limit_min: 105     # issue 18 allows 120 per seed on this machine, two runs side by side
   mirror_fraction: 0.5    # not in the thesis (safefall/simulation/symmetry.py); 0 trains without it
-env:
-  falls:
-    strength_curriculum_steps: 0  # forward's curriculum over fall strength (2026-12-22) is not measured here: this direction's runs trained without it

@@ -1,6 +1,6 @@
 # @package _global_
 # The fast preset's left specialisation (composed after preset/fast.yaml when direction=left; see
-# conf/config.yaml): the forward part (fast_forward.yaml) unchanged, for a directional sideways
+# conf/config.yaml): the forward part's learner and reward (fast_learner.yaml, without forward's strength curriculum) unchanged, for a directional sideways
 # controller (issue 18: does a controller trained on left falls alone beat locked, and the
 # any-direction controller, on its own cases?). Forward's rather than backward's because the
 # direction's entropy target is forward's (conf/direction/left.yaml) and it takes twice the steps per
@@ -8,8 +8,5 @@
 # seed in controllers/curves/left-v2/ ran with forward's earlier part (fused, 4 falls, 0.5 updates
 # per step); its config.yaml is beside it.
 defaults:
-  - fast_forward
+  - fast_learner
   - _self_
-env:
-  falls:
-    strength_curriculum_steps: 0  # forward's curriculum over fall strength (2026-12-22) is not measured here: this direction's runs trained without it
