@@ -28,7 +28,7 @@ from torchrl.data import Bounded
 
 from safefall.learning.agent import LOG_STD_MAX, LOG_STD_MIN, make_loss_module, make_optimizer, make_sac_agent
 from safefall.config import AgentConfig
-from safefall.learning.replay import make_replay_buffer, sample_prioritised, update_priorities
+from safefall.learning.replay import make_replay_buffer, prioritised_update
 from safefall.learning.train import make_update
 
 OBS, ACT = 97, 8
@@ -53,9 +53,7 @@ def time_safefall(cfg, data: TensorDict, updates: int, compile: bool = False, lo
 
     def step():  # what the training loop does per update, prioritised or not
         if priority_alpha > 0:
-            batch, index = sample_prioritised(rb)
-            update(batch)
-            update_priorities(rb, index, batch)
+            prioritised_update(rb, update)
         else:
             update(rb.sample())
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -307,6 +307,15 @@ def sample_prioritised(buffer: ReplayBuffer) -> tuple[TensorDictBase, torch.Tens
 def update_priorities(buffer: ReplayBuffer, index: torch.Tensor, batch: TensorDictBase) -> None:
     """p_i = |TD error| of the update just made (``td_error``, which every loss writes into the batch)."""
     buffer.update_priority(index, batch.get("td_error").detach().to("cpu", torch.float32).reshape(-1))
+
+
+def prioritised_update(buffer: ReplayBuffer, update: Callable[[TensorDictBase], dict], device: Any = "cpu") -> dict:
+    """One update from a prioritised buffer, as training makes it (and the update benchmark times it):
+    a weighted minibatch on ``device``, ``update`` on it, its TD errors written back as priorities."""
+    batch, index = sample_prioritised(buffer)
+    out = update(batch := batch.to(device))
+    update_priorities(buffer, index, batch)
+    return out
 
 
 def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:

@@ -40,7 +40,7 @@ from safefall.learning.demos import MixedSampler, demo_buffer, demo_split
 from safefall.learning.logger import Logger, Progress
 from safefall.reporting.plots import evaluation_figures
 from safefall.learning.replay import (MirrorAugmentation, RewardRewritingWriter, buffer_state, is_prioritised,
-                                     load_buffer_state, make_replay_buffer, sample_prioritised, update_priorities)
+                                     load_buffer_state, make_replay_buffer, prioritised_update)
 from safefall.simulation.env import policy_observation_keys
 from safefall.simulation.symmetry import action_mirror, observation_mirror
 from safefall.simulation.reward import TERMS
@@ -167,9 +167,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             lr_decay.apply(state["frames"])
             for _ in range(n_updates):
                 if prioritised:  # the batch carries its importance weights; the loss writes back td_error
-                    batch, index = sample_prioritised(buffer)
-                    out = update(batch := batch.to(device))
-                    update_priorities(buffer, index, batch)
+                    out = prioritised_update(buffer, update, device)
                 else:
                     out = update(sampler.sample().to(device))
                 average.update()
