@@ -61,6 +61,19 @@ def test_training_runs_end_to_end_and_evaluates_the_policy(make_cfg, tmp_path):
     assert saved["state"]["frames"] == 300
 
 
+def test_a_step_budget_off_an_episode_boundary_runs_on_to_the_boundary(make_cfg, tmp_path):
+    """The writer stores whole episodes (Eq. 4.1), so train.steps, like the time limit, ends the run at the
+    first episode boundary past it: the last validation and checkpoint count every step collected."""
+    run = tmp_path / "run"
+    run.mkdir()
+    results = train(make_cfg(*small(tmp_path, "train.steps=160", "train.validate_every_steps=150",
+                                    "train.evaluate_at_end=false")), run)  # 0.3 s episodes: 30 steps
+    steps = results["train"]["steps"]
+    assert 160 < steps <= 160 + 30
+    assert json.loads((run / "curve.json").read_text())["curve"][-1]["env_steps"] == steps
+    assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == steps
+
+
 def test_an_unreadable_provenance_file_is_kept_aside_not_lost(tmp_path):
     from safefall import provenance
     (tmp_path / "provenance.json").write_text("{not json")

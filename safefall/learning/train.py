@@ -138,8 +138,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     remaining = total - state["frames"]
     if fall:
         falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
+    # Endless when the writer holds whole episodes back (Eq. 4.1): the loop below stops at the first
+    # episode boundary at or past train.steps, so the last validation and checkpoint see every step.
     collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch),
-                               total_frames=max(remaining, 1),
+                               total_frames=-1 if writer is not None else max(remaining, 1),
                                init_random_frames=max(0, int(cfg.train.init_random_steps) - state["frames"]),
                                device=device) if remaining > 0 else None
 
@@ -154,7 +156,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     time_limit_s = None if cfg.train.time_limit_min is None else 60.0 * float(cfg.train.time_limit_min)
     t_start = time.perf_counter() - state["elapsed_s"]
     t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
-    for data in collector or ():
+    for data in () if collector is None else collector:  # not `or`: an endless collector has no len()
         frames = data.batch_size.numel()
         state["frames"] += frames
         if fall:
@@ -178,7 +180,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         progress.update(frames, window)
         at_boundary = writer is None or writer.pending_transitions == 0
         out_of_time = time_limit_s is not None and time.perf_counter() - t_start >= time_limit_s
-        done = state["frames"] >= total or (out_of_time and at_boundary)
+        done = at_boundary and (state["frames"] >= total or out_of_time)
         if state["frames"] - last_log >= cfg.train.log_every_steps or done:
             now = time.perf_counter()
             metrics = _summary(sums, n_logged, window, state,
