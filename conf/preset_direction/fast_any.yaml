@@ -22,6 +22,9 @@
 # Mirror-symmetry augmentation (train.mirror_fraction=0.5, half of every minibatch reflected through the
 # pilot's sagittal plane) is on: its three seeds read 0.28 / 0.35 / 0.31 of unseen falls against this
 # configuration's 0.39 / 0.42 without it (seeds 0 / 1; controllers/curves/any-v2/mirror0.5-seed*/, e8-seed*/).
+# Forward's strength curriculum (fast_forward.yaml: 300,000 steps from 0.25) on this preset, seeds 0 and 1:
+# 0.38 / 0.36 of unseen falls and 0.50 / 0.61 of the sweep, against the mirror seeds' 0.28-0.35 and
+# 0.42-0.55 (controllers/curves/any-v2/curriculum-300k-seed*/); not adopted.
 defaults:
   - fast_learner
   - _self_
