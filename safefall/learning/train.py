@@ -138,10 +138,9 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     remaining = total - state["frames"]
     if fall:
         falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
-    # Endless when the writer holds whole episodes back (Eq. 4.1): the loop below stops at the first
-    # episode boundary at or past train.steps, so the last validation and checkpoint see every step.
-    collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch),
-                               total_frames=-1 if writer is not None else max(remaining, 1),
+    # Endless: the loop below is the one place that stops (train.steps or the time limit, at the first
+    # episode boundary past it when the writer holds whole episodes back for Eq. 4.1).
+    collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch), total_frames=-1,
                                init_random_frames=max(0, int(cfg.train.init_random_steps) - state["frames"]),
                                device=device) if remaining > 0 else None
 
