@@ -178,3 +178,18 @@ def test_a_validation_route_is_given_as_axis_target_pairs():
     from safefall.reporting.validation import main
     with pytest.raises(SystemExit, match=r"AXIS=TARGET"):
         main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "left"])
+
+
+def test_with_mirror_average_the_policy_column_is_the_checkpoint_alone():
+    """`--mirror-average` on a shipped folder that already acts averaged: the two columns are the
+    checkpoint alone and its average, not the average twice."""
+    from conftest import ROOT
+    from omegaconf import OmegaConf
+    from safefall.reporting.validation import _policy_and_locked
+    folder = ROOT / "controllers" / "forward"
+    cfg = OmegaConf.load(folder / "config.yaml")
+    assert cfg.controller.mirror_average  # the folder's own choice is the average
+    columns = dict(_policy_and_locked(cfg, folder, mirror_average=True))
+    assert list(columns) == ["policy", "mirror_avg", "locked"]
+    assert not columns["policy"].mirror_average and columns["mirror_avg"].mirror_average
+    assert dict(_policy_and_locked(cfg, folder))["policy"].mirror_average  # without the flag: as the folder acts

@@ -185,7 +185,8 @@ def main(argv: list[str] | None = None) -> None:
                              "that selected no checkpoint, so the rate carries no selection bias")
     parser.add_argument("--mirror-average", action="store_true",
                         help="also the policy averaged with its mirror image (controller.mirror_average), "
-                             "a column 'mirror_avg' between the policy and locked")
+                             "a column 'mirror_avg' between the policy and locked; 'policy' is then the "
+                             "checkpoint alone, even for a folder that acts averaged")
     parser.add_argument("--rest-hold", action="store_true",
                         help="also the policy holding still once the fall is over (controller.rest_hold), "
                              "a column 'rest_hold' between the policy and locked")
@@ -279,15 +280,17 @@ def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False, rest
                        lock: tuple[list[str], float | None] | None = None,
                        route: tuple[dict[str, str], float | None] | None = None) -> list[tuple[str, Controller]]:
     """The report's columns: the trained policy in ``folder`` as its folder configures it, with
-    ``mirror_average`` also the policy averaged with its mirror image, with ``rest_hold`` also the
+    ``mirror_average`` the policy alone and the policy averaged with its mirror image, with ``rest_hold`` also the
     policy holding still once the fall is over, with ``lock`` also the policy with the falls near
     those axes held locked, with ``route`` also the policy handing the falls near those axes to
     other controllers, and the locked baseline."""
+    # with the averaged column beside it, "policy" is the checkpoint alone even where the folder acts averaged
+    policy = load_policy(folder, mirror_average=False) if mirror_average else load_policy(folder)
     mirrored = [("mirror_avg", load_policy(folder, mirror_average=True))] if mirror_average else []
     held = [("rest_hold", load_policy(folder, rest_hold=True))] if rest_hold else []
     gated = [("lock", load_policy(folder, lock_directions=lock[0], lock_halfwidth_deg=lock[1]))] if lock else []
     routed = [("route", load_policy(folder, route=route[0], route_halfwidth_deg=route[1]))] if route else []
-    return [("policy", load_policy(folder)), *mirrored, *held, *gated, *routed,
+    return [("policy", policy), *mirrored, *held, *gated, *routed,
             ("locked", run_baseline(cfg, "locked"))]
 
 
