@@ -480,9 +480,12 @@ def test_fast_preset_adds_only_the_torso_tilt_cost_to_the_forward_reward(make_cf
 
 def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learner(make_cfg):
     """preset=fast direction=forward (controllers/forward, corrected simulation): 4.1.2's uniform
-    falls, no mixes, with a curriculum over their strength that ends at 300,000 steps (not in the
-    thesis); the textbook SAC v2 learner of issue 16; the rewriting stays the thesis's."""
+    falls, no mixes, with a curriculum over their strength that ends at 300,000 steps, half of every
+    minibatch mirrored and the mirror-averaged policy selected (none in the thesis); the textbook
+    SAC v2 learner of issue 16; the rewriting stays the thesis's."""
     fast, thesis = make_cfg("preset=fast"), make_cfg()
+    assert (fast.train.mirror_fraction, fast.train.mirror_average) == (0.5, True)
+    assert (thesis.train.mirror_fraction, thesis.train.mirror_average) == (0.0, False)
     assert (fast.env.falls.strength_curriculum_steps, fast.env.falls.strength_curriculum_start) == (300_000, 0.25)
     assert thesis.env.falls.strength_curriculum_steps == 0
     fast.env.falls.strength_curriculum_steps = 0
@@ -494,15 +497,17 @@ def test_fast_forward_preset_trains_on_the_thesis_falls_with_the_textbook_learne
 
 def test_fast_any_preset_is_the_forward_configuration_for_longer_with_the_mirror(make_cfg):
     """preset=fast direction=any (issue 18) trains forward's learner and reward over the full
-    circle, for up to issue 18's 120 minutes instead of 55, with half of every minibatch mirrored,
-    and without forward's strength curriculum, which was measured on forward alone."""
+    circle, for up to issue 18's 120 minutes instead of 55, with half of every minibatch mirrored as
+    forward's, selected on the policy alone, and without forward's strength curriculum (worse on the
+    full circle, docs/experiments.md)."""
     whole, forward = make_cfg("preset=fast", "direction=any"), make_cfg("preset=fast")
     assert (whole.env.falls.strength_curriculum_steps, forward.env.falls.strength_curriculum_steps) == (0, 300_000)
     whole.env.falls.strength_curriculum_steps = forward.env.falls.strength_curriculum_steps
     assert whole.agent == forward.agent and whole.env == forward.env
     assert 55 < whole.train.time_limit_min <= 120
-    assert (forward.train.mirror_fraction, whole.train.mirror_fraction) == (0.0, 0.5)
-    whole.train.time_limit_min, whole.train.mirror_fraction = forward.train.time_limit_min, 0.0
+    assert (forward.train.mirror_fraction, whole.train.mirror_fraction) == (0.5, 0.5)
+    assert (forward.train.mirror_average, whole.train.mirror_average) == (True, False)
+    whole.train.time_limit_min, whole.train.mirror_average = forward.train.time_limit_min, True
     assert whole.train == forward.train
 
 
@@ -510,10 +515,13 @@ def test_fast_any_preset_is_the_forward_configuration_for_longer_with_the_mirror
 def test_fast_sideways_presets_are_the_forward_configuration(make_cfg, direction):
     """preset=fast direction=left/right (issue 18's directional sideways controllers) train
     forward's learner, reward and time limit, so they compare with controllers/forward as equals; the
-    strength curriculum stays forward's alone, as their runs trained without it."""
+    strength curriculum stays forward's alone, as their runs trained without it, and so does the
+    mirror, which a sideways direction refuses (its mirror image is the other side)."""
     side, forward = make_cfg("preset=fast", f"direction={direction}"), make_cfg("preset=fast")
     assert side.env.falls.strength_curriculum_steps == 0
+    assert (side.train.mirror_fraction, side.train.mirror_average) == (0.0, False)
     side.env.falls.strength_curriculum_steps = forward.env.falls.strength_curriculum_steps
+    side.train.mirror_fraction, side.train.mirror_average = forward.train.mirror_fraction, forward.train.mirror_average
     assert side.agent == forward.agent and side.env == forward.env and side.train == forward.train
     assert side.direction.name == direction
 
@@ -531,13 +539,15 @@ def test_the_fast_presets_forward_part_can_be_left_out(make_cfg):
 @pytest.mark.parametrize("direction", ["forward", "backward"])
 def test_fast_preset_is_the_configuration_that_trained_the_shipped_controller(make_cfg, direction):
     """`python run.py preset=fast direction=D` retrains controllers/D: every setting in its
-    config.yaml is what the preset composes, and a key added since is at its default."""
+    config.yaml is what the preset composes, and a key added since is at its default. How long the
+    run went (train.steps, train.time_limit_min) may differ where it was resumed to more steps
+    (`resume=true`, which may change nothing else); its curve.json says how far it went."""
     preset = OmegaConf.to_container(make_cfg("preset=fast", f"direction={direction}"))
     default = OmegaConf.to_container(make_cfg(f"direction={direction}"))
     shipped = OmegaConf.to_container(OmegaConf.load(ROOT / "controllers" / direction / "config.yaml"))
     for section in ("agent", "env", "train", "direction"):
         got, want, base = _flat(preset[section]), _flat(shipped[section]), _flat(default[section])
-        for key in set(got) - {"progress"}:
+        for key in set(got) - {"progress", "steps", "time_limit_min"} if section == "train" else set(got):
             assert got[key] == want.get(key, base[key]), f"{section}.{key}"
 
 
