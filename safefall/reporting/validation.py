@@ -284,8 +284,7 @@ def _policy_and_locked(cfg: Any, folder: Any, mirror_average: bool = False, rest
     policy holding still once the fall is over, with ``lock`` also the policy with the falls near
     those axes held locked, with ``route`` also the policy handing the falls near those axes to
     other controllers, and the locked baseline."""
-    # with the averaged column beside it, "policy" is the checkpoint alone even where the folder acts averaged
-    policy = load_policy(folder, mirror_average=False) if mirror_average else load_policy(folder)
+    policy = load_policy(folder, mirror_average=False if mirror_average else None)  # None: as the folder acts
     mirrored = [("mirror_avg", load_policy(folder, mirror_average=True))] if mirror_average else []
     held = [("rest_hold", load_policy(folder, rest_hold=True))] if rest_hold else []
     gated = [("lock", load_policy(folder, lock_directions=lock[0], lock_halfwidth_deg=lock[1]))] if lock else []
