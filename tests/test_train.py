@@ -545,9 +545,10 @@ def test_fast_preset_is_the_configuration_that_trained_the_shipped_controller(ma
     preset = OmegaConf.to_container(make_cfg("preset=fast", f"direction={direction}"))
     default = OmegaConf.to_container(make_cfg(f"direction={direction}"))
     shipped = OmegaConf.to_container(OmegaConf.load(ROOT / "controllers" / direction / "config.yaml"))
+    how_long_and_how_reported = {"progress", "steps", "time_limit_min"}  # train keys a resume may change
     for section in ("agent", "env", "train", "direction"):
         got, want, base = _flat(preset[section]), _flat(shipped[section]), _flat(default[section])
-        for key in set(got) - {"progress", "steps", "time_limit_min"} if section == "train" else set(got):
+        for key in set(got) - (how_long_and_how_reported if section == "train" else set()):
             assert got[key] == want.get(key, base[key]), f"{section}.{key}"
 
 
