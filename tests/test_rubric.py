@@ -82,6 +82,39 @@ def test_impact_ringing_is_not_jitter():
     assert score(s)["E4"] == 3
 
 
+class _Squat:
+    """A scripted PD squat on the motors: every actuated joint's set-point ramped over 0.6 s from
+    standing to ``pose_deg`` (hip abduction, hip flexion, knee, ankle; both legs) and held there."""
+
+    GEAR = np.array([100.0, 70.0, 70.0, 100.0] * 2)  # the motors' peak torques (Nm)
+
+    def __init__(self, pose_deg, control_hz=1000.0, ramp_s=0.6):
+        self.target, self.dt, self.ramp_s, self.steps = np.radians(list(pose_deg) * 2), 1.0 / control_hz, ramp_s, 0
+
+    def __call__(self, td):
+        import torch
+        obs = td["observation"].numpy()
+        q, qd = obs[:, :8], obs[:, 8:16]  # actuator_pos, actuator_vel: the first inputs (4.1.4)
+        self.steps += 1
+        setpoint = min(self.steps * self.dt / self.ramp_s, 1.0) * self.target
+        torque = 300.0 * (setpoint - q) - 30.0 * qd
+        td["action"] = torch.as_tensor(np.clip(torque / self.GEAR, -1.0, 1.0), dtype=torch.float32)
+        return td
+
+
+@pytest.mark.parametrize("ankle_deg,expected", [(10.0, 3), (50.0, 2)])
+def test_a_real_slow_squat_scores_e5_three_and_two_with_the_ankles_at_their_end(ankle_deg, expected):
+    """Real MuJoCo, forward T0 at 1 kHz: a gradual squat (hips -50, knees -90 deg) with every joint
+    far from its range ends reaches E5 3; the same squat with the ankles driven to their +50 deg end
+    is "at the maximum range" (2). The top score is reachable by a fall, and it moves with the joints."""
+    from safefall import api
+    cases = [c for c in api.test_cases("forward") if c.name == "T0"]
+    rubric = api.evaluate(_Squat([-8.0, -50.0, -90.0, ankle_deg]), "forward", cases)["cases"]["T0"]["rubric"]
+    m = rubric["metrics"]
+    assert rubric["E5"] == expected and m["e5_peak_speed_radps"] < 7.0 and m["e5_max_overshoot_deg"] < 2.0
+    assert (m["e5_near_limit_share_by_joint"]["ankle_y_right"] > 0.5) == (expected == 2)
+
+
 def test_the_locked_baseline_hold_is_not_jitter():
     """Real MuJoCo: the locked baseline's forward T0 at 1 kHz, whose legs ring after the knees land."""
     from hydra import compose, initialize_config_dir
