@@ -21,7 +21,7 @@ agent:
   policy_average_tau: 5.0e-05  # validate and ship a Polyak average of the actor (time constant 20,000 updates)
 train:
   updates_per_step: 0.25  # one update per four environment steps: 840,000 steps (4,200 falls) in 55 min, where 0.5 with 4 falls took 488,000
-  time_limit_min: 55      # two runs side by side: 840,000-850,000 steps on the 2026-12-17 machine, 1.0-1.44 million on the faster 2026-12-21 one, 1.14 million on 2026-12-22's (controllers/forward: seed 2 there, with fast_forward.yaml's curriculum)
+  time_limit_min: 55      # two runs side by side: 840,000-850,000 steps on the 2026-12-17 machine, 1.0-1.44 million on the faster 2026-12-21 one, 1.14 million on 2026-12-22's (controllers/forward: seed 2 there, with fast_forward.yaml's curriculum), 539,200 on the slower 2026-12-23 one
 env:
   num_envs: 8             # falls stepped together (preset/fast.yaml: 4)
   reward:
