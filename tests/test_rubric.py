@@ -86,15 +86,15 @@ class _Squat:
     """A scripted PD squat on the motors: every actuated joint's set-point ramped over 0.6 s from
     standing to ``pose_deg`` (hip abduction, hip flexion, knee, ankle; both legs) and held there."""
 
-    GEAR = np.array([100.0, 70.0, 70.0, 100.0] * 2)  # the motors' peak torques (Nm)
+    GEAR = default_humanoid().gear  # the motors' peak torques (Nm), in ACTUATED_JOINTS order
 
     def __init__(self, pose_deg, control_hz=1000.0, ramp_s=0.6):
         self.target, self.dt, self.ramp_s, self.steps = np.radians(list(pose_deg) * 2), 1.0 / control_hz, ramp_s, 0
 
     def __call__(self, td):
         import torch
-        obs = td["observation"].numpy()
-        q, qd = obs[:, :8], obs[:, 8:16]  # actuator_pos, actuator_vel: the first inputs (4.1.4)
+        obs, n = td["observation"].numpy(), len(self.GEAR)
+        q, qd = obs[:, :n], obs[:, n:2 * n]  # actuator_pos, actuator_vel: the first inputs (4.1.4)
         self.steps += 1
         setpoint = min(self.steps * self.dt / self.ramp_s, 1.0) * self.target
         torque = 300.0 * (setpoint - q) - 30.0 * qd
