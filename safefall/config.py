@@ -15,11 +15,11 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.checkpoint import training_checkpoint
-from safefall.simulation.actuation import MotorConfig
+from safefall.simulation.actuation import MotorConfig, SetpointConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG
-from safefall.simulation.model import HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig
+from safefall.simulation.model import ACTUATED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, PhysicsConfig, joint_ranges_deg
 from safefall.simulation.symmetry import MIRROR_INVARIANT
 from safefall.simulation.reward import RewardWeights
 from safefall.reporting.rubric import RubricConfig
@@ -61,6 +61,7 @@ class EnvConfig:
     lock_directions: list[str] = field(default_factory=list)  # not in the thesis: falls whose direction, sensed at their start by the pelvis IMU, lies within lock_halfwidth_deg of one of these axes (forward | left | backward | right) are held by the locked baseline through the motors and the policy is ignored (a fall state machine); [] = off
     lock_halfwidth_deg: float = LOCK_HALFWIDTH_DEG  # lock_directions: how far off a locked axis a fall is still locked (deg); 37.5 = the sweep's bins 60-120 deg about left
     motor: MotorConfig = field(default_factory=MotorConfig)  # torque-speed envelope (safefall/simulation/actuation.py)
+    setpoint: SetpointConfig = field(default_factory=SetpointConfig)  # not in the thesis, off by default: the action as joint target angles through a PD servo (safefall/simulation/actuation.py)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # safefall/simulation/model.py
     falls: FallsConfig = field(default_factory=FallsConfig)  # safefall/simulation/falls.py
     reward: RewardWeights = field(default_factory=RewardWeights)  # safefall/simulation/reward.py
@@ -487,6 +488,20 @@ def validate(cfg: Any) -> None:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")
     positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
+    sp = e.setpoint
+    positive("env.setpoint.margin_deg", sp.margin_deg, strict=False)
+    narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())
+    if sp.margin_deg * 2 >= narrowest:
+        raise ConfigError(f"env.setpoint.margin_deg={sp.margin_deg} leaves no target range: it must be below "
+                          f"{narrowest / 2:g} deg, half the narrowest actuated joint's range")
+    positive("env.setpoint.stiffness_nm_per_rad", sp.stiffness_nm_per_rad)
+    positive("env.setpoint.damping_nms_per_rad", sp.damping_nms_per_rad, strict=False)
+    if sp.max_rate_radps is not None:
+        positive("env.setpoint.max_rate_radps", sp.max_rate_radps)
+    if sp.enabled and e.hold_residual > 0:
+        raise ConfigError(f"env.setpoint.enabled and env.hold_residual={e.hold_residual} exclude each other: a residual "
+                          "adds to a torque action, a set-point is a target angle; set env.hold_residual=0 or "
+                          "env.setpoint.enabled=false")
     for key in ("tilt_deg", "velocity_mps", "angular_velocity_radps", "mass_kg"):
         interval(f"env.falls.{key}", e.falls[key])
     positive("env.falls.mass_kg[0]", e.falls.mass_kg[0])

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import torch
 
-from safefall.simulation.actuation import MotorConfig, Motors, torque_speed_limits
+from safefall.simulation.actuation import MotorConfig, Motors, Servo, SetpointConfig, torque_speed_limits
 from safefall.simulation.env import FallEnv
 from safefall.simulation.falls import FixedFalls, test_cases
 from safefall.simulation.model import ACTUATED_JOINTS, Humanoid, load_model
+from safefall.simulation.symmetry import action_mirror
 
 KNEE = ACTUATED_JOINTS.index("knee_right")
 HIP_Y = ACTUATED_JOINTS.index("hip_y_right")
@@ -221,3 +222,79 @@ def test_lock_directions_are_fall_axes_and_the_half_width_an_angle():
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, lock_directions=("sideways",))
     with pytest.raises(ValueError, match="lock_halfwidth_deg"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, lock_directions=("left",), lock_halfwidth_deg=0.0)
+
+
+# ---- set-points (env.setpoint, not in the thesis) ---------------------------------------------
+
+def _setpoint(**kwargs) -> SetpointConfig:
+    return SetpointConfig(enabled=True, **kwargs)
+
+
+def _nearest_end_deg(q_deg: np.ndarray, env: FallEnv) -> np.ndarray:
+    """[J] the closest each actuated joint came to either of its range ends over ``q_deg`` [T, J]."""
+    r = np.degrees(env.humanoid.actuated_ranges)
+    return np.minimum(q_deg - r[:, 0], r[:, 1] - q_deg).min(axis=0)
+
+
+def test_a_set_point_action_spans_each_range_shrunk_by_the_margin():
+    h = Humanoid(load_model())
+    servo = Servo(1, h.actuated_ranges, h.gear, _setpoint(margin_deg=5.0), 0.005)
+    r = np.degrees(h.actuated_ranges)
+    np.testing.assert_allclose(np.degrees(servo.targets(-np.ones(8))), r[:, 0] + 5.0)
+    np.testing.assert_allclose(np.degrees(servo.targets(np.ones(8))), r[:, 1] - 5.0)
+    np.testing.assert_allclose(np.degrees(servo.targets(np.zeros(8))), r.mean(axis=1))
+
+
+def test_mirrored_set_point_actions_are_the_mirrored_targets():
+    """The mirror augmentation and mirror averaging map actions with the joints' signed
+    permutation; that is only right for set-points if the targets mirror the same way."""
+    h = Humanoid(load_model())
+    servo, mirror = Servo(1, h.actuated_ranges, h.gear, _setpoint(), 0.005), action_mirror(h)
+    a = np.random.default_rng(0).uniform(-1, 1, 8)
+    mirrored_action = mirror(torch.as_tensor(a)).numpy()
+    mirrored_target = mirror(torch.as_tensor(servo.targets(a))).numpy()
+    np.testing.assert_allclose(servo.targets(mirrored_action), mirrored_target, atol=1e-12)
+
+
+def test_a_mid_range_set_point_keeps_the_joints_off_their_end_stops_where_no_torque_lets_them_reach_them():
+    """Forward T0, 2 s at 100 Hz, action 0: as set-points (every target mid-range) no joint comes
+    within 2 deg of an end it did not start at; as torques (freed joints) hips and ankles reach
+    their ends. The knee starts at its extension end, so it is left out."""
+    def nearest(**kwargs) -> np.ndarray:
+        env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, seed=0, **kwargs)
+        return _nearest_end_deg(np.degrees(_rollout(env, torch.zeros(1, 8), 200, "actuator_pos")), env)
+    others = [j for j, name in enumerate(ACTUATED_JOINTS) if not name.startswith("knee")]
+    assert nearest(setpoint=_setpoint())[others].min() > 2.0  # deg; measured 5.0 (hip abduction)
+    assert nearest()[others].min() < 0.0  # measured -1.0: past the end, into the stiff limit
+
+
+def test_the_set_point_rate_limit_bounds_how_fast_the_motors_move_the_joints():
+    """Forward T0's first 0.3 s (before anything but the feet lands), every target jumped to its
+    flexion end: the joints move at most about max_rate_radps; without the limit, at the motors'."""
+    def peak(rate: float | None) -> float:
+        env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, seed=0, setpoint=_setpoint(max_rate_radps=rate))
+        return float(np.abs(_rollout(env, -torch.ones(1, 8), 30, "actuator_vel")).max())
+    assert peak(2.0) < 2.5  # rad/s; measured 2.13
+    assert peak(None) > 2 * peak(2.0)  # measured 12.1
+
+
+def test_set_points_charge_the_actuation_cost_on_the_servo_command_not_the_target():
+    """Eq. 4.7 charges the motor activation. A target far from the pose saturates the servo, so
+    its cost is near the torque action's full -c4 x 8; the target itself is not what is charged."""
+    env = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, seed=0, setpoint=_setpoint())
+    env_torque = FallEnv(FixedFalls(test_cases("forward")[:1]), 1, seed=0)
+    first_step = lambda e: e.step(e.reset().set("action", -torch.ones(1, 8)))["next", "reward_terms", "actuation"].item()
+    cost, full = first_step(env), first_step(env_torque)
+    c4 = env.weights.actuation
+    assert full == pytest.approx(-8 * c4, rel=1e-5)
+    assert -8 * c4 * 1.0001 <= cost < -8 * c4 * 0.5  # saturated in most joints at the first step
+
+
+def test_set_points_and_a_hold_residual_exclude_each_other():
+    with pytest.raises(ValueError, match="hold_residual and setpoint"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, hold_residual=0.5, setpoint=_setpoint())
+
+
+def test_a_margin_that_leaves_no_target_range_is_rejected():
+    with pytest.raises(ValueError, match="margin_deg=15"):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, setpoint=_setpoint(margin_deg=15.0))

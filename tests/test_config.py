@@ -44,6 +44,9 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("train.mirror_fraction=1.5", "train.mirror_fraction"),
     ("controller.mirror_average=true", "controller.mirror_average"),
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
+    ("env.setpoint.margin_deg=15", "env.setpoint.margin_deg"),
+    ("env.setpoint.stiffness_nm_per_rad=0", "env.setpoint.stiffness_nm_per_rad"),
+    ("env.setpoint.max_rate_radps=0", "env.setpoint.max_rate_radps"),
     ("device=tpu", "device"),
     ("agent.update_order=together", "agent.update_order"),
     ("agent.n_step=0", "agent.n_step"),
@@ -51,6 +54,11 @@ def test_defaults_are_the_thesis_values(make_cfg):
 def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
         validate(make_cfg(override))
+
+
+def test_a_set_point_action_and_a_torque_residual_are_rejected_together(make_cfg):
+    with pytest.raises(ConfigError, match=r"env\.setpoint\.enabled.*env\.hold_residual"):
+        validate(make_cfg("env.setpoint.enabled=true", "env.hold_residual=0.5"))
 
 
 @pytest.mark.parametrize("key", ["env.lock_directions", "controller.lock_directions"])

@@ -10,7 +10,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import GymEnv
 
-from safefall.simulation.actuation import MotorConfig
+from safefall.simulation.actuation import MotorConfig, SetpointConfig
 from safefall.config import as_dataclass, fall_sampler
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG, FallEnv, policy_observation_keys
 from safefall.simulation.falls import CURRICULUM_KEYS, MIX_FRACTIONS, FallSource
@@ -42,6 +42,7 @@ def make_environment(env_cfg: Any, falls: FallSource, *, num_envs: int | None = 
         physics=as_dataclass(PhysicsConfig, env_cfg.physics), reward_weights=as_dataclass(RewardWeights, env_cfg.reward),
         actuation=actuation, locked_stiffness=locked_stiffness, locked_damping=locked_damping,
         motor=as_dataclass(MotorConfig, env_cfg.get("motor", {})),
+        setpoint=as_dataclass(SetpointConfig, env_cfg.get("setpoint", {})),
         actuation_delay_ms=float(env_cfg.get("actuation_delay_ms", 0.0)),
         output_noise=float(env_cfg.get("output_noise", 0.0)),
         hold_residual=float(env_cfg.get("hold_residual", 0.0)),

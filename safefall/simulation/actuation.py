@@ -23,11 +23,26 @@ choice: the output speed of a brushless motor of ~10,000 rpm behind a ~100:1 har
 drive class of exoskeleton joints of this torque; it lies between the knee's peak speed in
 walking (about 6-7 rad/s) and in sprinting (about 20 rad/s), see ``safefall.reporting.rubric``. Change it
 with ``env.motor.no_load_speed_radps``.
+
+**Set-points** (``env.setpoint.enabled``, not in the thesis, off by default). The thesis's action
+is each motor's torque. With set-points it is each actuated joint's target angle instead, and a
+joint servo (proportional-derivative, ``stiffness_nm_per_rad`` / ``damping_nms_per_rad``) turns
+it into the motor command before the delay, noise and envelope above: an action in [-1, 1] spans
+the joint's range shrunk by ``margin_deg`` at both ends, so no command drives a joint into its end
+stop, and ``max_rate_radps`` (optional) limits how fast the target may move. Exoskeleton joints
+are position-controlled this way in practice, and a policy that outputs set-points learns
+smoother, more robust legged motion than one that outputs torques (Peng & van de Panne 2017,
+"Learning locomotion skills using DeepRL: does the choice of action space matter?", SCA). It is
+issue 17's lever against E5's end stops: torque policies hold the ankles at +50 deg
+(docs/experiments.md, "Forward: where E5's 2.0 comes from"). The default gains are the scripted
+squat's that scores E5 3 (tests/test_rubric.py): saturation at 0.23-0.33 rad of error, and
+speed settling at ``stiffness / damping`` = 10 rad/s per rad of error.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -38,6 +53,60 @@ class MotorConfig:
 
     envelope: bool = True  # limit torque by joint speed (off: the thesis's ideal torque source)
     no_load_speed_radps: float = 10.0  # joint speed at which a motor's torque reaches zero (see safefall/simulation/actuation.py)
+
+
+@dataclass
+class SetpointConfig:
+    """``env.setpoint``: the action as joint target angles through a servo (module docstring)."""
+
+    enabled: bool = False  # not in the thesis: the action is each actuated joint's target angle, a PD servo makes the torque; off = the thesis's torque action
+    margin_deg: float = 5.0  # targets span each joint's range shrunk by this at both ends (the rubric's E5 margin)
+    stiffness_nm_per_rad: float = 300.0  # servo torque per rad of target error (the E5 squat's, tests/test_rubric.py)
+    damping_nms_per_rad: float = 30.0  # servo torque per rad/s of joint speed
+    max_rate_radps: Optional[float] = None  # fastest the target may move (rad/s), from the initial pose; null = as fast as the action
+
+
+class Servo:
+    """The set-point servo of N falls' actuated joints: action in [-1, 1] -> target angle in each
+    range shrunk by ``margin`` -> command (fraction of peak torque) by PD control, once per
+    physics step. ``ranges`` [J, 2] and ``gear`` [J] are the joints' range ends (rad) and peak
+    torques (Nm)."""
+
+    def __init__(self, num_envs: int, ranges: np.ndarray, gear: np.ndarray, cfg: SetpointConfig,
+                 timestep_s: float):
+        margin = np.radians(cfg.margin_deg)
+        width = ranges[:, 1] - ranges[:, 0]
+        if margin < 0 or np.any(2 * margin >= width):
+            raise ValueError(f"env.setpoint.margin_deg={cfg.margin_deg} must be >= 0 and leave every joint some "
+                             f"range: below {np.degrees(width.min()) / 2:g} deg (half the narrowest range)")
+        if cfg.stiffness_nm_per_rad <= 0 or cfg.damping_nms_per_rad < 0:
+            raise ValueError(f"env.setpoint needs stiffness_nm_per_rad > 0 and damping_nms_per_rad >= 0, got "
+                             f"{cfg.stiffness_nm_per_rad} and {cfg.damping_nms_per_rad}")
+        if cfg.max_rate_radps is not None and cfg.max_rate_radps <= 0:
+            raise ValueError(f"env.setpoint.max_rate_radps must be positive or null (no limit), got {cfg.max_rate_radps}")
+        self.low, self.high = ranges[:, 0] + margin, ranges[:, 1] - margin
+        self.kp = cfg.stiffness_nm_per_rad / gear  # fraction of peak torque per rad
+        self.kd = cfg.damping_nms_per_rad / gear
+        self.max_step = None if cfg.max_rate_radps is None else float(cfg.max_rate_radps) * timestep_s
+        self.target = np.zeros((num_envs, len(gear)))  # the (rate-limited) target of each fall
+
+    def reset(self, env: int, q0: np.ndarray) -> None:
+        """A new fall: the target starts at the initial pose (inside the target range)."""
+        self.target[env] = np.clip(q0, self.low, self.high)
+
+    def targets(self, action: np.ndarray) -> np.ndarray:
+        """Target angles (rad) of actions in [-1, 1]: affine onto [low, high]."""
+        return self.low + 0.5 * (np.clip(action, -1.0, 1.0) + 1.0) * (self.high - self.low)
+
+    def command(self, env: int, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """This physics step's motor command (fraction of peak torque, clipped to [-1, 1]) of fall
+        ``env`` for the (filtered) action, at joint angles ``q`` and speeds ``qd``."""
+        goal = self.targets(action)
+        if self.max_step is None:
+            self.target[env] = goal
+        else:
+            self.target[env] += np.clip(goal - self.target[env], -self.max_step, self.max_step)
+        return np.clip(self.kp * (self.target[env] - q) - self.kd * qd, -1.0, 1.0)
 
 
 def torque_speed_limits(speed: np.ndarray, no_load_speed: float) -> tuple[np.ndarray, np.ndarray]:

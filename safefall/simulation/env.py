@@ -12,7 +12,10 @@ assembly, mass randomisation, input noise) lives in ``safefall.simulation.transf
 * Episodes last ``episode_s`` (2 s, section 4.1.2) and end *truncated*; nothing terminates a fall
   early, so ``terminated`` is always False.
 * ``actuation="motors"``: the 8 motors, torque = gear x action through ``safefall.simulation.actuation``'s
-  motor model (torque-speed envelope, optional delay and output noise), every physics step.
+  motor model (torque-speed envelope, optional delay and output noise), every physics step. With
+  ``setpoint`` (``SetpointConfig.enabled``, not in the thesis, off by default) the action is each
+  actuated joint's target angle instead, and ``actuation.Servo`` turns it into the command;
+  Eq. 4.7's actuation cost then charges that command (its mean over the control step).
   ``actuation="locked"``: the state of the art baseline, the motors removed and the actuated
   joints held at their initial pose by ``HOLD_STIFFNESS`` / ``HOLD_DAMPING`` (75 Nm/rad,
   2.5 Nms/rad, section 4.2); actions are ignored.
@@ -62,7 +65,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from safefall.simulation import reward as R
-from safefall.simulation.actuation import MotorConfig, Motors, delay_steps
+from safefall.simulation.actuation import MotorConfig, Motors, Servo, SetpointConfig, delay_steps
 from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, nearest_axis
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
@@ -142,6 +145,7 @@ class FallEnv(EnvBase):
         locked_stiffness: float = HOLD_STIFFNESS,
         locked_damping: float = HOLD_DAMPING,
         motor: MotorConfig | None = None,
+        setpoint: SetpointConfig | None = None,
         actuation_delay_ms: float = 0.0,
         output_noise: float = 0.0,
         hold_residual: float = 0.0,
@@ -173,6 +177,9 @@ class FallEnv(EnvBase):
             raise ValueError(f"output_noise must be >= 0, got {output_noise}")
         if hold_residual < 0:
             raise ValueError(f"hold_residual (fraction of the locked hold the motors add) must be >= 0, got {hold_residual}")
+        if hold_residual > 0 and setpoint is not None and setpoint.enabled:
+            raise ValueError("hold_residual and setpoint.enabled exclude each other: a residual adds to a torque "
+                             "action, a set-point action is a target angle; choose one")
         if not 0 < rest_speed_mps < fallen_speed_mps:
             raise ValueError(f"rest_hold needs 0 < rest_speed_mps < fallen_speed_mps, got {rest_speed_mps} and "
                              f"{fallen_speed_mps} (the torso must first fall faster than it rests)")
@@ -223,6 +230,10 @@ class FallEnv(EnvBase):
                              no_load_speed=float(motor.no_load_speed_radps),
                              delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
                              rng=self.rng)
+        setpoint = setpoint or SetpointConfig()
+        self.servo = (Servo(n, h.actuated_ranges, h.gear, setpoint, self.timestep)
+                      if setpoint.enabled and actuation == "motors" else None)
+        self._activation = np.zeros((n, len(ACTUATED_JOINTS)))  # set-points: the mean command of the last control step
         # the head's acceleration trace (HIC15) only where a fall is scored: training never reads it
         self.record_head = bool(record_head_acceleration)
         self.impacts = ImpactRecorder(n, contact_force_threshold_n,
@@ -352,6 +363,8 @@ class FallEnv(EnvBase):
         m.qpos_spring[h.cocontracted_qpos] = d.qpos[h.cocontracted_qpos]
         m.qpos_spring[h.actuated_qpos] = d.qpos[h.actuated_qpos] if self.actuation == "locked" else 0.0
         self._q0_actuated[i] = d.qpos[h.actuated_qpos]
+        if self.servo is not None:
+            self.servo.reset(i, self._q0_actuated[i])
         mujoco.mj_forward(m, d)
         self._step_count[i] = 0
         self._p_prev[i] = h.weighted_com_height(d)
@@ -395,6 +408,7 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
+        activation = np.zeros(len(action))
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
                 if self._locked_fall[i] or self._resting[i]:  # the locked hold, the policy ignored: about the
@@ -404,8 +418,12 @@ class FallEnv(EnvBase):
                 elif self.hold_residual:
                     command = np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
                                       d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0)
+                elif self.servo is not None:
+                    command = self.servo.command(i, action, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
                 else:
                     command = action
+                if self.servo is not None:
+                    activation += command
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
@@ -432,6 +450,7 @@ class FallEnv(EnvBase):
             if slow and self._slow_s[i] >= self.rest_dwell_s - 1e-9:
                 self._resting[i] = True
                 self._q_rest[i] = d.qpos[h.actuated_qpos]
+        self._activation[i] = activation / self.substeps
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
         warning = d.warning
         if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
@@ -531,7 +550,8 @@ class FallEnv(EnvBase):
             "impact": R.body_impact(weighted_force, w),
             "energy": R.vertical_energy(p, self._p_prev, dt, w) if step else zero,
             "head": R.head_risk(head, self._head_prev, dt, w) if step else zero,
-            "actuation": R.actuation_cost(action, w) if step and self.actuation == "motors" else zero,
+            "actuation": (R.actuation_cost(action if self.servo is None else self._activation, w)
+                          if step and self.actuation == "motors" else zero),
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
