@@ -173,9 +173,10 @@ def test_the_motor_envelope_bounds_the_driven_joint_speed(make_cfg, tmp_path, en
         assert driven > 20.0
 
 
-def test_the_freed_baseline_drops_a_runs_hold_residual():
-    """A run trained with env.hold_residual still compares against freed joints (no hold), not
-    against the hold its own zero action would give."""
+@pytest.mark.parametrize("env_keys", [{"hold_residual": 1.0}, {"setpoint": {"enabled": True}}], ids=["residual", "setpoint"])
+def test_the_freed_baseline_drops_a_runs_hold_residual_and_set_points(env_keys):
+    """A run trained with env.hold_residual or env.setpoint still compares against freed joints
+    (no motor torque), not against the hold or the mid-range targets its own zero action would give."""
     from omegaconf import OmegaConf
 
     from safefall.api import env_config
@@ -184,7 +185,7 @@ def test_the_freed_baseline_drops_a_runs_hold_residual():
 
     falls = test_cases("left")[:1]  # T0: freed hits the head, locked does not
     freed = make_controller(OmegaConf.create({"controller": {"name": "freed"}}))
-    held, _ = run_falls(env_config(hold_residual=1.0), freed, falls, control_hz=100.0, substeps=2, seed=0)
+    held, _ = run_falls(env_config(**env_keys), freed, falls, control_hz=100.0, substeps=2, seed=0)
     plain, _ = run_falls(env_config(), freed, falls, control_hz=100.0, substeps=2, seed=0)
     assert held["T0"]["bodies"] == plain["T0"]["bodies"] and held["T0"]["head_hit"]
 

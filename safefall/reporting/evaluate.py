@@ -287,10 +287,10 @@ def _hold_gains(cfg: Any) -> tuple[float, float]:
 
 def baseline_controller(name: str, stiffness: float = HOLD_STIFFNESS, damping: float = HOLD_DAMPING) -> Controller:
     """``locked``: the state of the art (PD hold of the initial pose, actuation removed); ``freed``:
-    the joints left free (zero motor torque, no hold residual whatever the env says)."""
+    the joints left free (zero motor torque, no hold residual and no set-point servo whatever the env says)."""
     if name == "locked":
         return Controller("locked", "locked", zero_policy, float(stiffness), float(damping))
-    return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0})
+    return Controller("freed", "motors", zero_policy, env_overrides={"hold_residual": 0.0, "setpoint": {"enabled": False}})
 
 
 def evaluation_falls(cfg: Any) -> list[FallSpec]:
