@@ -388,6 +388,9 @@ def validate(cfg: Any) -> None:
             raise ConfigError("train.demos replays oracle falls; it works with env=fall only (leave it unset with env=gym)")
         if not 0.0 < t.demo_fraction < 1.0:
             raise ConfigError(f"train.demo_fraction={t.demo_fraction} must be in (0, 1)")
+        if cfg.env.setpoint.enabled:
+            raise ConfigError("train.demos replays the oracle's motor torque commands; with env.setpoint.enabled the "
+                              "actions are target angles: leave one of them off")
         if not Path(t.demos).is_file():
             raise ConfigError(f"train.demos={t.demos}: file not found (write one with python -m "
                               f"safefall.reporting.oracle {cfg.direction.name} --seed 1 --json FILE)")

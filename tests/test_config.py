@@ -61,6 +61,13 @@ def test_a_set_point_action_and_a_torque_residual_are_rejected_together(make_cfg
         validate(make_cfg("env.setpoint.enabled=true", "env.hold_residual=0.5"))
 
 
+def test_set_points_reject_the_oracles_torque_demonstrations(make_cfg, tmp_path):
+    demos = tmp_path / "oracle.json"
+    demos.write_text("{}")
+    with pytest.raises(ConfigError, match=r"train\.demos.*env\.setpoint\.enabled"):
+        validate(make_cfg("env.setpoint.enabled=true", f"train.demos={demos}"))
+
+
 @pytest.mark.parametrize("key", ["env.lock_directions", "controller.lock_directions"])
 def test_a_lock_direction_outside_the_four_axes_is_rejected_naming_the_valid_ones(make_cfg, key):
     with pytest.raises(ConfigError, match=rf"{key.replace('.', chr(92) + '.')}.*'up'.*\['forward', 'left', 'backward', 'right'\]"):
