@@ -408,7 +408,8 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
-        activation = np.zeros(len(action))
+        if self.servo is not None:  # set-points: Eq. 4.7 charges the servo's mean command over the control step
+            self._activation[i] = 0.0
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
                 if self._locked_fall[i] or self._resting[i]:  # the locked hold, the policy ignored: about the
@@ -423,7 +424,7 @@ class FallEnv(EnvBase):
                 else:
                     command = action
                 if self.servo is not None:
-                    activation += command
+                    self._activation[i] += command / self.substeps
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
             mujoco.mj_step1(m, d)  # positions, contacts, velocities: before this step's contact forces
             contacts, parts, geoms = h.floor_contacts(d)
@@ -450,7 +451,6 @@ class FallEnv(EnvBase):
             if slow and self._slow_s[i] >= self.rest_dwell_s - 1e-9:
                 self._resting[i] = True
                 self._q_rest[i] = d.qpos[h.actuated_qpos]
-        self._activation[i] = activation / self.substeps
         # MuJoCo counts warnings until the next reset, so one look per control step suffices
         warning = d.warning
         if sum(warning[w_].number for w_ in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all():
