@@ -98,10 +98,10 @@ class Servo:
         """Target angles (rad) of actions in [-1, 1]: affine onto [low, high]."""
         return self.low + 0.5 * (np.clip(action, -1.0, 1.0) + 1.0) * (self.high - self.low)
 
-    def command(self, env: int, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def command(self, env: int, goal: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """This physics step's motor command (fraction of peak torque, clipped to [-1, 1]) of fall
-        ``env`` for the (filtered) action, at joint angles ``q`` and speeds ``qd``."""
-        goal = self.targets(action)
+        ``env`` toward ``goal`` (rad, :meth:`targets` of the control step's filtered action), at joint
+        angles ``q`` and speeds ``qd``."""
         if self.max_step is None:
             self.target[env] = goal
         else:

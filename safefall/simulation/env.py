@@ -408,7 +408,8 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
-        if self.servo is not None:  # set-points: Eq. 4.7 charges the servo's mean command over the control step
+        if self.servo is not None:  # set-points: one target per control step; Eq. 4.7 charges the servo's mean command
+            goal = self.servo.targets(action)
             self._activation[i] = 0.0
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
@@ -420,7 +421,7 @@ class FallEnv(EnvBase):
                     command = np.clip(action + self.hold_residual * self._hold_torque(i, d.qpos[h.actuated_qpos],
                                       d.qvel[h.actuated_dof]) / h.gear, -1.0, 1.0)
                 elif self.servo is not None:
-                    command = self.servo.command(i, action, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
+                    command = self.servo.command(i, goal, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
                 else:
                     command = action
                 if self.servo is not None:
