@@ -57,7 +57,11 @@ class MotorConfig:
 
 @dataclass
 class SetpointConfig:
-    """``env.setpoint``: the action as joint target angles through a servo (module docstring)."""
+    """``env.setpoint``: the action as joint target angles through a servo (module docstring).
+
+    The action filter (``env.lowpass_cutoff_hz``) starts each fall at zero, which here is mid-range
+    targets, not no torque: at 4.8 Hz the knees leave the initial pose by about 15 deg in the first
+    100 ms where the policy asks to hold it (5.5 deg unfiltered; docs/experiments.md)."""
 
     enabled: bool = False  # not in the thesis: the action is each actuated joint's target angle, a PD servo makes the torque; off = the thesis's torque action
     margin_deg: float = 5.0  # targets span each joint's range shrunk by this at both ends (the rubric's E5 margin)
