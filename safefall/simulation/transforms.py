@@ -39,8 +39,9 @@ class ActionLowPass(Transform):
     time constant 1 / (2 pi f_c) held over one control period, so the cut-off is the same at
     100 Hz and 1 kHz control. The thesis states 30 Hz (section 4.1.2); its code used a 33 ms time
     constant (4.8 Hz, reference-facts); ``cutoff_hz`` picks. The filter output is reset to zero
-    with the episode (no torque; under ``env.setpoint``, mid-range targets). The agent's own (unfiltered) action stays in the TensorDict, which is what
-    SAC must learn from; the base env, and so the actuation cost of Eq. 4.7, sees the filtered one.
+    with the episode (no torque; under ``env.setpoint``, mid-range targets). The agent's own
+    (unfiltered) action stays in the TensorDict, which is what SAC must learn from; the base env,
+    and so the actuation cost of Eq. 4.7, sees the filtered one.
     """
 
     def __init__(self, cutoff_hz: float, control_hz: float, action_key: str = "action",
