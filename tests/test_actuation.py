@@ -245,6 +245,16 @@ def test_a_set_point_action_spans_each_range_shrunk_by_the_margin():
     np.testing.assert_allclose(np.degrees(servo.targets(np.zeros(8))), r.mean(axis=1))
 
 
+def test_the_action_of_a_target_inverts_the_target_of_an_action():
+    """``Servo.actions`` (where the action filter starts a fall) is ``targets``'s inverse inside the
+    target range and clips outside it."""
+    h = Humanoid(load_model())
+    servo = Servo(1, h.actuated_ranges, h.gear, _setpoint(), 0.005)
+    a = np.random.default_rng(0).uniform(-1, 1, 8)
+    np.testing.assert_allclose(servo.actions(servo.targets(a)), a, atol=1e-12)
+    np.testing.assert_allclose(servo.actions(h.actuated_ranges[:, 1] + 1.0), np.ones(8))
+
+
 def test_mirrored_set_point_actions_are_the_mirrored_targets():
     """The mirror augmentation and mirror averaging map actions with the joints' signed
     permutation; that is only right for set-points if the targets mirror the same way."""

@@ -8,9 +8,9 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from safefall.simulation.env import POLICY_OBSERVATION_KEYS, FallEnv
+from safefall.simulation.env import ACTUATED_JOINTS, POLICY_OBSERVATION_KEYS, FallEnv
 from safefall.simulation.falls import FallSampler
-from safefall.simulation.actuation import MotorConfig
+from safefall.simulation.actuation import MotorConfig, SetpointConfig
 from safefall.simulation.transforms import ActionLowPass, InputNoise, ObservationAssembly
 
 
@@ -55,6 +55,39 @@ def test_lowpass_state_resets_with_the_episode():
     assert (td["action_filter_state"] > 0).all()
     td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
     assert (td["action_filter_state"][0] == 0).all() and (td["action_filter_state"][1] > 0).all()
+
+
+def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose():
+    """A filter started at zero would mean mid-range targets, and the servo would pull the joints
+    away from the initial pose while the filter settles (knees 15.6 deg in 100 ms at 4.8 Hz,
+    docs/experiments.md). Started at the initial pose's targets, a policy that asks to hold the
+    pose moves the knees in the first 100 ms of two backward falls no more than with no filter
+    (about 5 deg: they start at their extension end, 5 deg outside the target range); a partial
+    reset restarts only its own fall."""
+    def knee_pull_deg(cutoff_hz: float) -> float:
+        env = TransformedEnv(FallEnv(FallSampler("backward"), 2, seed=0, setpoint=SetpointConfig(enabled=True)),
+                             ActionLowPass(cutoff_hz, 100.0))
+        base, td = env.base_env, env.reset()
+        q0 = np.stack([d.qpos[base.humanoid.actuated_qpos] for d in base.datas])
+        hold = torch.as_tensor(base.servo.actions(q0), dtype=torch.float32)
+        torch.testing.assert_close(td["action_filter_state"], hold)
+        knees = [j for j, name in enumerate(ACTUATED_JOINTS) if name.startswith("knee")]
+        pull = 0.0
+        for _ in range(10):
+            td = step_mdp(env.step(td.set("action", hold)))
+            q = np.stack([d.qpos[base.humanoid.actuated_qpos] for d in base.datas])
+            pull = max(pull, float(np.degrees(np.abs(q - q0)[:, knees]).max()))
+        td = step_mdp(env.step(td.set("action", torch.zeros(2, 8))))  # moves both filters off the hold
+        kept = td["action_filter_state"][1].clone()
+        td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
+        q0_new = base.datas[0].qpos[base.humanoid.actuated_qpos]
+        torch.testing.assert_close(td["action_filter_state"][0], torch.as_tensor(base.servo.actions(q0_new),
+                                                                                 dtype=torch.float32))
+        assert torch.equal(td["action_filter_state"][1], kept) and not torch.equal(kept, hold[1])
+        return pull
+    unfiltered = knee_pull_deg(1e6)
+    assert knee_pull_deg(4.8) <= unfiltered + 0.5  # measured equal; 15.6 deg when the filter started at zero
+    assert unfiltered < 10.0
 
 
 def test_lowpass_keeps_the_agents_action_and_sends_the_filtered_one():

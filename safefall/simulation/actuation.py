@@ -59,9 +59,10 @@ class MotorConfig:
 class SetpointConfig:
     """``env.setpoint``: the action as joint target angles through a servo (module docstring).
 
-    The action filter (``env.lowpass_cutoff_hz``) starts each fall at zero, which here is mid-range
-    targets, not no torque: at 4.8 Hz the knees leave the initial pose by about 15 deg in the first
-    100 ms where the policy asks to hold it (5.5 deg unfiltered; docs/experiments.md)."""
+    The action filter (``env.lowpass_cutoff_hz``) starts each fall at the initial pose's targets
+    (``FallEnv.hold_actions``). Until 2026-12-24 it started at zero, which here is mid-range
+    targets: at 4.8 Hz the knees left the initial pose by about 15 deg in the first 100 ms where
+    the policy asked to hold it (5.5 deg unfiltered; docs/experiments.md)."""
 
     enabled: bool = False  # not in the thesis: the action is each actuated joint's target angle, a PD servo makes the torque; off = the thesis's torque action
     margin_deg: float = 5.0  # targets span each joint's range shrunk by this at both ends (the rubric's E5 margin)
@@ -101,6 +102,11 @@ class Servo:
     def targets(self, action: np.ndarray) -> np.ndarray:
         """Target angles (rad) of actions in [-1, 1]: affine onto [low, high]."""
         return self.low + 0.5 * (np.clip(action, -1.0, 1.0) + 1.0) * (self.high - self.low)
+
+    def actions(self, q: np.ndarray) -> np.ndarray:
+        """The actions whose targets are the angles ``q`` (rad), clipped into the target range: the
+        inverse of :meth:`targets`, which the action filter starts a fall from (the initial pose)."""
+        return np.clip(2.0 * (q - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
 
     def command(self, env: int, goal: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """This physics step's motor command (fraction of peak torque, clipped to [-1, 1]) of fall

@@ -370,11 +370,21 @@ class FallEnv(EnvBase):
         self._p_prev[i] = h.weighted_com_height(d)
         self._head_prev[i] = h.head_height(d)
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
-        self._action_prev[i] = 0.0  # the action filter's reset state
+        # the action filter's reset state (hold_actions)
+        self._action_prev[i] = 0.0 if self.servo is None else self.servo.actions(self._q0_actuated[i])
         self._fallen[i] = self._resting[i] = False
         self._slow_s[i] = 0.0
         if self.lock_directions:
             self._locked_fall[i] = self._near_locked_axis(self.sensed_direction_deg(i))
+
+    def hold_actions(self) -> torch.Tensor:
+        """Each fall's action [N, 8] that holds its initial pose, where ``ActionLowPass`` starts the
+        fall: zero torque, or under set-points the targets at the initial pose. (A filter that
+        started set-points at zero would pull every joint toward mid-range while it settles:
+        knees 15.6 deg in 100 ms at 4.8 Hz, docs/experiments.md.)"""
+        if self.servo is None:
+            return torch.zeros((self.num_envs, len(ACTUATED_JOINTS)))
+        return torch.as_tensor(self.servo.actions(self._q0_actuated), dtype=torch.float32)
 
     def sensed_direction_deg(self, i: int) -> float:
         """Fall i's direction as its pelvis IMU sees it now (deg, 0 = forward, 90 = the pilot's left):

@@ -38,10 +38,11 @@ class ActionLowPass(Transform):
     ``a = 1 - exp(-2 pi f_c / f_control)`` is the exact discretisation of a first-order lag with
     time constant 1 / (2 pi f_c) held over one control period, so the cut-off is the same at
     100 Hz and 1 kHz control. The thesis states 30 Hz (section 4.1.2); its code used a 33 ms time
-    constant (4.8 Hz, reference-facts); ``cutoff_hz`` picks. The filter output is reset to zero
-    with the episode (no torque; under ``env.setpoint``, mid-range targets). The agent's own
-    (unfiltered) action stays in the TensorDict, which is what SAC must learn from; the base env,
-    and so the actuation cost of Eq. 4.7, sees the filtered one.
+    constant (4.8 Hz, reference-facts); ``cutoff_hz`` picks. The filter output is reset with the
+    episode to the base env's ``hold_actions()`` where it has one, the action that holds the
+    initial pose (no torque; under ``env.setpoint``, the initial pose's targets), else to zero.
+    The agent's own (unfiltered) action stays in the TensorDict, which is what SAC must learn
+    from; the base env, and so the actuation cost of Eq. 4.7, sees the filtered one.
     """
 
     def __init__(self, cutoff_hz: float, control_hz: float, action_key: str = "action",
@@ -72,8 +73,9 @@ class ActionLowPass(Transform):
         spec = self.parent.full_action_spec[self.action_key]
         reset = _reset_mask(tensordict, spec.shape[0], spec.device)
         prev = tensordict.get(self.state_key, None) if tensordict is not None else None
-        zeros = spec.zero()
-        state = zeros if prev is None else torch.where(reset.unsqueeze(-1), zeros, prev)
+        hold = getattr(self.parent.base_env, "hold_actions", None)
+        start = spec.zero() if hold is None else hold().to(spec.device, spec.dtype).reshape(spec.shape)
+        state = start if prev is None else torch.where(reset.unsqueeze(-1), start, prev)
         tensordict_reset.set(self.state_key, state)
         return tensordict_reset
 

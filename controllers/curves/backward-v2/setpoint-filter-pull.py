@@ -1,5 +1,6 @@
-"""(docs/experiments.md, "Backward: set-point actions") Set-points + action filter: the filter starts each fall at zero = mid-range targets. Measure the
-pull away from the initial pose in the first 100 ms when the policy asks to hold the initial pose."""
+"""(docs/experiments.md, "Backward: set-point actions") Set-points + action filter: measure the pull away from the initial pose in the first
+100 ms when the policy asks to hold the initial pose. setpoint-filter-pull.txt: measured at 4a036dd, when the filter started each fall at
+zero (= mid-range targets); setpoint-filter-pull-fixed.txt: since the filter starts at the initial pose's targets (FallEnv.hold_actions)."""
 import mujoco
 import numpy as np, torch
 from safefall.api import make_env
