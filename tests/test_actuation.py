@@ -255,6 +255,22 @@ def test_the_action_of_a_target_inverts_the_target_of_an_action():
     np.testing.assert_allclose(servo.actions(h.actuated_ranges[:, 1] + 1.0), np.ones(8))
 
 
+def test_a_relative_set_point_action_is_the_offset_from_the_falls_initial_pose():
+    """``env.setpoint.relative``: action 0 holds each fall's own initial pose (clipped into the target
+    range: the knee's -2 deg start to -7), +-1 moves the target half the target range from it."""
+    h = Humanoid(load_model())
+    servo = Servo(2, h.actuated_ranges, h.gear, _setpoint(relative=True), 0.005)
+    q0 = np.radians([[-10, -20, -30, 5, -10, -20, -30, 5], [-5, 0, -2, 0, -5, 0, -2, 0]])
+    for env in (0, 1):
+        servo.reset(env, q0[env])
+    np.testing.assert_allclose(servo.targets(np.zeros(8), 0), q0[0])
+    np.testing.assert_allclose(np.degrees(servo.targets(np.zeros(8), 1))[[2, 6]], [-7.0, -7.0])
+    half = 0.5 * (servo.high - servo.low)
+    np.testing.assert_allclose(servo.targets(np.full(8, 0.1), 0), q0[0] + 0.1 * half)
+    np.testing.assert_allclose(servo.targets(servo.actions(q0))[0], q0[0])  # every fall at once
+    np.testing.assert_allclose(servo.actions(q0[0], 0), np.zeros(8), atol=1e-12)
+
+
 def test_mirrored_set_point_actions_are_the_mirrored_targets():
     """The mirror augmentation and mirror averaging map actions with the joints' signed
     permutation; that is only right for set-points if the targets mirror the same way."""

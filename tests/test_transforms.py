@@ -57,7 +57,8 @@ def test_lowpass_state_resets_with_the_episode():
     assert (td["action_filter_state"][0] == 0).all() and (td["action_filter_state"][1] > 0).all()
 
 
-def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose():
+@pytest.mark.parametrize("relative", [False, True], ids=["absolute", "relative"])
+def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose(relative):
     """A filter started at zero would mean mid-range targets, and the servo would pull the joints
     away from the initial pose while the filter settles (knees 15.6 deg in 100 ms at 4.8 Hz,
     docs/experiments.md). Started at the initial pose's targets, a policy that asks to hold the
@@ -65,7 +66,7 @@ def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose():
     (about 5 deg: they start at their extension end, 5 deg outside the target range); a partial
     reset restarts only its own fall."""
     def knee_pull_deg(cutoff_hz: float) -> float:
-        env = TransformedEnv(FallEnv(FallSampler("backward"), 2, seed=0, setpoint=SetpointConfig(enabled=True)),
+        env = TransformedEnv(FallEnv(FallSampler("backward"), 2, seed=0, setpoint=SetpointConfig(enabled=True, relative=relative)),
                              ActionLowPass(cutoff_hz, 100.0))
         base, td = env.base_env, env.reset()
         q0 = np.stack([d.qpos[base.humanoid.actuated_qpos] for d in base.datas])
@@ -81,7 +82,7 @@ def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose():
         kept = td["action_filter_state"][1].clone()
         td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
         q0_new = base.datas[0].qpos[base.humanoid.actuated_qpos]
-        torch.testing.assert_close(td["action_filter_state"][0], torch.as_tensor(base.servo.actions(q0_new),
+        torch.testing.assert_close(td["action_filter_state"][0], torch.as_tensor(base.servo.actions(q0_new, 0),
                                                                                  dtype=torch.float32))
         assert torch.equal(td["action_filter_state"][1], kept) and not torch.equal(kept, hold[1])
         return pull

@@ -29,7 +29,11 @@ is each motor's torque. With set-points it is each actuated joint's target angle
 joint servo (proportional-derivative, ``stiffness_nm_per_rad`` / ``damping_nms_per_rad``) turns
 it into the motor command before the delay, noise and envelope above: an action in [-1, 1] spans
 the joint's range shrunk by ``margin_deg`` at both ends, so no command drives a joint into its end
-stop, and ``max_rate_radps`` (optional) limits how fast the target may move. Exoskeleton joints
+stop, and ``max_rate_radps`` (optional) limits how fast the target may move. With ``relative``
+the action is the target's offset from the fall's initial pose instead, so action 0 holds the
+pose (as with legged robots' "default pose + scaled action"); absolute action 0 is mid-range, a
+half squat, which is where a freshly initialised policy (Eq. 4.2, actions near 0) sends every
+joint. Exoskeleton joints
 are position-controlled this way in practice, and a policy that outputs set-points learns
 smoother, more robust legged motion than one that outputs torques (Peng & van de Panne 2017,
 "Learning locomotion skills using DeepRL: does the choice of action space matter?", SCA). It is
@@ -69,6 +73,7 @@ class SetpointConfig:
     stiffness_nm_per_rad: float = 300.0  # servo torque per rad of target error (the E5 squat's, tests/test_rubric.py)
     damping_nms_per_rad: float = 30.0  # servo torque per rad/s of joint speed
     max_rate_radps: Optional[float] = None  # fastest the target may move (rad/s), from the initial pose; null = as fast as the action
+    relative: bool = False  # action 0 is the fall's initial pose (target = q0 + action x half the target range, clipped to it) instead of mid-range
 
 
 class Servo:
@@ -93,20 +98,34 @@ class Servo:
         self.kp = cfg.stiffness_nm_per_rad / gear  # fraction of peak torque per rad
         self.kd = cfg.damping_nms_per_rad / gear
         self.max_step = None if cfg.max_rate_radps is None else float(cfg.max_rate_radps) * timestep_s
+        self.relative = bool(cfg.relative)
         self.target = np.zeros((num_envs, len(gear)))  # the (rate-limited) target of each fall
+        self.origin = np.zeros((num_envs, len(gear)))  # each fall's initial pose: action 0 under ``relative``
 
     def reset(self, env: int, q0: np.ndarray) -> None:
         """A new fall: the target starts at the initial pose (inside the target range)."""
         self.target[env] = np.clip(q0, self.low, self.high)
+        self.origin[env] = q0
 
-    def targets(self, action: np.ndarray) -> np.ndarray:
-        """Target angles (rad) of actions in [-1, 1]: affine onto [low, high]."""
-        return self.low + 0.5 * (np.clip(action, -1.0, 1.0) + 1.0) * (self.high - self.low)
+    def targets(self, action: np.ndarray, env: int | None = None) -> np.ndarray:
+        """Target angles (rad) of actions in [-1, 1] of fall ``env`` (None: actions [N, J] of every
+        fall): affine onto [low, high]; under ``relative``, the fall's initial pose plus the action
+        times half the target range, clipped to it."""
+        action = np.clip(action, -1.0, 1.0)
+        if not self.relative:
+            return self.low + 0.5 * (action + 1.0) * (self.high - self.low)
+        origin = self.origin if env is None else self.origin[env]
+        return np.clip(origin + 0.5 * action * (self.high - self.low), self.low, self.high)
 
-    def actions(self, q: np.ndarray) -> np.ndarray:
-        """The actions whose targets are the angles ``q`` (rad), clipped into the target range: the
-        inverse of :meth:`targets`, which the action filter starts a fall from (the initial pose)."""
-        return np.clip(2.0 * (q - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
+    def actions(self, q: np.ndarray, env: int | None = None) -> np.ndarray:
+        """The actions of fall ``env`` (None: [N, J], every fall) whose targets are the angles ``q``
+        (rad), clipped into the target range: the inverse of :meth:`targets`, which the action
+        filter starts a fall from (the initial pose)."""
+        q = np.clip(q, self.low, self.high)
+        if not self.relative:
+            return np.clip(2.0 * (q - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
+        origin = self.origin if env is None else self.origin[env]
+        return np.clip(2.0 * (q - origin) / (self.high - self.low), -1.0, 1.0)
 
     def command(self, env: int, goal: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """This physics step's motor command (fraction of peak torque, clipped to [-1, 1]) of fall

@@ -371,7 +371,7 @@ class FallEnv(EnvBase):
         self._head_prev[i] = h.head_height(d)
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
         # the action filter's reset state (hold_actions)
-        self._action_prev[i] = 0.0 if self.servo is None else self.servo.actions(self._q0_actuated[i])
+        self._action_prev[i] = 0.0 if self.servo is None else self.servo.actions(self._q0_actuated[i], i)
         self._fallen[i] = self._resting[i] = False
         self._slow_s[i] = 0.0
         if self.lock_directions:
@@ -419,7 +419,7 @@ class FallEnv(EnvBase):
         w = h.impact_weights
         hit = self.impacts.hit[i]
         if self.servo is not None:  # set-points: one target per control step; Eq. 4.7 charges the servo's mean command
-            goal = self.servo.targets(action)
+            goal = self.servo.targets(action, i)
             self._activation[i] = 0.0
         for _ in range(self.substeps):
             if motors:  # the motor model acts on this physics step's joint speeds (safefall.simulation.actuation)
