@@ -257,7 +257,8 @@ def test_the_action_of_a_target_inverts_the_target_of_an_action():
 
 def test_a_relative_set_point_action_is_the_offset_from_the_falls_initial_pose():
     """``env.setpoint.relative``: action 0 holds each fall's own initial pose (clipped into the target
-    range: the knee's -2 deg start to -7), +-1 moves the target half the target range from it."""
+    range: the knee's -2 deg start to -7); an action moves the target by that share of the target
+    range's width, so a knee that starts at its extension end still reaches full flexion."""
     h = Humanoid(load_model())
     servo = Servo(2, h.actuated_ranges, h.gear, _setpoint(relative=True), 0.005)
     q0 = np.radians([[-10, -20, -30, 5, -10, -20, -30, 5], [-5, 0, -2, 0, -5, 0, -2, 0]])
@@ -265,8 +266,8 @@ def test_a_relative_set_point_action_is_the_offset_from_the_falls_initial_pose()
         servo.reset(env, q0[env])
     np.testing.assert_allclose(servo.targets(np.zeros(8), 0), q0[0])
     np.testing.assert_allclose(np.degrees(servo.targets(np.zeros(8), 1))[[2, 6]], [-7.0, -7.0])
-    half = 0.5 * (servo.high - servo.low)
-    np.testing.assert_allclose(servo.targets(np.full(8, 0.1), 0), q0[0] + 0.1 * half)
+    np.testing.assert_allclose(servo.targets(np.full(8, 0.1), 0), q0[0] + 0.1 * (servo.high - servo.low))
+    np.testing.assert_allclose(servo.targets(-np.ones(8), 1), servo.low)
     np.testing.assert_allclose(servo.targets(servo.actions(q0))[0], q0[0])  # every fall at once
     np.testing.assert_allclose(servo.actions(q0[0], 0), np.zeros(8), atol=1e-12)
 

@@ -78,7 +78,7 @@ def test_under_set_points_the_filter_starts_each_fall_at_the_initial_pose(relati
             td = step_mdp(env.step(td.set("action", hold)))
             q = np.stack([d.qpos[base.humanoid.actuated_qpos] for d in base.datas])
             pull = max(pull, float(np.degrees(np.abs(q - q0)[:, knees]).max()))
-        td = step_mdp(env.step(td.set("action", torch.zeros(2, 8))))  # moves both filters off the hold
+        td = step_mdp(env.step(td.set("action", torch.full((2, 8), 0.5))))  # moves both filters off the hold
         kept = td["action_filter_state"][1].clone()
         td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
         q0_new = base.datas[0].qpos[base.humanoid.actuated_qpos]

@@ -73,7 +73,7 @@ class SetpointConfig:
     stiffness_nm_per_rad: float = 300.0  # servo torque per rad of target error (the E5 squat's, tests/test_rubric.py)
     damping_nms_per_rad: float = 30.0  # servo torque per rad/s of joint speed
     max_rate_radps: Optional[float] = None  # fastest the target may move (rad/s), from the initial pose; null = as fast as the action
-    relative: bool = False  # action 0 is the fall's initial pose (target = q0 + action x half the target range, clipped to it) instead of mid-range
+    relative: bool = False  # action 0 is the fall's initial pose (target = q0 + action x the target range's width, clipped to it) instead of mid-range
 
 
 class Servo:
@@ -100,22 +100,22 @@ class Servo:
         self.max_step = None if cfg.max_rate_radps is None else float(cfg.max_rate_radps) * timestep_s
         self.relative = bool(cfg.relative)
         self.target = np.zeros((num_envs, len(gear)))  # the (rate-limited) target of each fall
-        self.origin = np.zeros((num_envs, len(gear)))  # each fall's initial pose: action 0 under ``relative``
+        self.origin = np.zeros((num_envs, len(gear)))  # each fall's initial pose, in the target range: action 0 under ``relative``
 
     def reset(self, env: int, q0: np.ndarray) -> None:
         """A new fall: the target starts at the initial pose (inside the target range)."""
-        self.target[env] = np.clip(q0, self.low, self.high)
-        self.origin[env] = q0
+        self.target[env] = self.origin[env] = np.clip(q0, self.low, self.high)
 
     def targets(self, action: np.ndarray, env: int | None = None) -> np.ndarray:
         """Target angles (rad) of actions in [-1, 1] of fall ``env`` (None: actions [N, J] of every
         fall): affine onto [low, high]; under ``relative``, the fall's initial pose plus the action
-        times half the target range, clipped to it."""
+        times the target range's width, clipped to it (so every target stays reachable from a
+        start at a range end, the knee's)."""
         action = np.clip(action, -1.0, 1.0)
         if not self.relative:
             return self.low + 0.5 * (action + 1.0) * (self.high - self.low)
         origin = self.origin if env is None else self.origin[env]
-        return np.clip(origin + 0.5 * action * (self.high - self.low), self.low, self.high)
+        return np.clip(origin + action * (self.high - self.low), self.low, self.high)
 
     def actions(self, q: np.ndarray, env: int | None = None) -> np.ndarray:
         """The actions of fall ``env`` (None: [N, J], every fall) whose targets are the angles ``q``
@@ -125,7 +125,7 @@ class Servo:
         if not self.relative:
             return np.clip(2.0 * (q - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
         origin = self.origin if env is None else self.origin[env]
-        return np.clip(2.0 * (q - origin) / (self.high - self.low), -1.0, 1.0)
+        return np.clip((q - origin) / (self.high - self.low), -1.0, 1.0)
 
     def command(self, env: int, goal: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """This physics step's motor command (fraction of peak torque, clipped to [-1, 1]) of fall
