@@ -32,11 +32,11 @@ the joint's range shrunk by ``margin_deg`` at both ends, so no command drives a 
 stop, and ``max_rate_radps`` (optional) limits how fast the target may move. With ``relative``
 the action is the target's offset from the fall's initial pose instead, so action 0 holds the
 pose (as with legged robots' "default pose + scaled action"); absolute action 0 is mid-range, a
-half squat, which is where a freshly initialised policy (Eq. 4.2, actions near 0) sends every
-joint. Exoskeleton joints
-are position-controlled this way in practice, and a policy that outputs set-points learns
-smoother, more robust legged motion than one that outputs torques (Peng & van de Panne 2017,
-"Learning locomotion skills using DeepRL: does the choice of action space matter?", SCA). It is
+half squat, where a freshly initialised policy's mean action (near 0) sends every joint.
+Exoskeleton joints are position-controlled this way in practice, and a policy that outputs
+set-points learns smoother, more robust legged motion than one that outputs torques (Peng & van
+de Panne 2017, "Learning locomotion skills using DeepRL: does the choice of action space
+matter?", SCA). It is
 issue 17's lever against E5's end stops: torque policies hold the ankles at +50 deg
 (docs/experiments.md, "Forward: where E5's 2.0 comes from"). The default gains are the scripted
 squat's that scores E5 3 (tests/test_rubric.py): saturation at 0.23-0.33 rad of error, and
@@ -66,7 +66,8 @@ class SetpointConfig:
     The action filter (``env.lowpass_cutoff_hz``) starts each fall at the initial pose's targets
     (``FallEnv.hold_actions``). Until 2026-12-24 it started at zero, which here is mid-range
     targets: at 4.8 Hz the knees left the initial pose by about 15 deg in the first 100 ms where
-    the policy asked to hold it (5.5 deg unfiltered; docs/experiments.md)."""
+    the policy asked to hold it (5.5 deg unfiltered, the 5 deg margin from the knee's extension-end
+    start; docs/experiments.md). Under ``relative`` the action that holds the pose is 0."""
 
     enabled: bool = False  # not in the thesis: the action is each actuated joint's target angle, a PD servo makes the torque; off = the thesis's torque action
     margin_deg: float = 5.0  # targets span each joint's range shrunk by this at both ends (the rubric's E5 margin)
