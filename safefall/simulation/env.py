@@ -331,6 +331,7 @@ class FallEnv(EnvBase):
             self._reset_one(int(i), spec)
         self.impacts.reset(envs)
         self.motors.reset(envs)
+        self._action_prev[envs] = self.hold_actions().numpy()[envs]  # the action filter's reset state
         obs = self._outputs(np.zeros((self.num_envs, _A)), np.zeros(self.num_envs), np.zeros(self.num_envs))
         done = torch.zeros((self.num_envs, 1), dtype=torch.bool, device=self.device)
         obs.update({"done": done, "terminated": done.clone(), "truncated": done.clone()})
@@ -370,8 +371,6 @@ class FallEnv(EnvBase):
         self._p_prev[i] = h.weighted_com_height(d)
         self._head_prev[i] = h.head_height(d)
         self._left_start[i] = ~R.range_ends_reached(d.qpos[h.actuated_qpos], h.actuated_ranges, self.weights)
-        # the action filter's reset state (hold_actions)
-        self._action_prev[i] = 0.0 if self.servo is None else self.servo.actions(self._q0_actuated[i], i)
         self._fallen[i] = self._resting[i] = False
         self._slow_s[i] = 0.0
         if self.lock_directions:

@@ -12,8 +12,7 @@ for cutoff in (4.8, 30.0, 1e6):
         base = env.base_env
         h = base.humanoid
         q0 = base.datas[0].qpos[h.actuated_qpos].copy()
-        s = base.servo
-        a0 = np.clip(2 * (q0 - s.low) / (s.high - s.low) - 1, -1, 1)
+        a0 = base.servo.actions(q0, 0)  # the action that holds the initial pose
         dmax = np.zeros_like(q0)
         for k in range(10):
             td["action"] = torch.tensor(a0, dtype=torch.float32)[None]
