@@ -389,6 +389,19 @@ def test_a_killed_run_resumes_to_completion(tmp_path):
     assert final["updates"] == pytest.approx(1200 - 100, abs=10)
 
 
+def test_resuming_under_a_spent_time_limit_is_a_clear_error_naming_the_minutes(make_cfg, tmp_path):
+    """train.time_limit_min counts the whole run's wall-clock across resumes, so resuming under the
+    limit the run already spent is refused, with the minutes run; the checkpoint is left as it was."""
+    run = tmp_path / "run"
+    run.mkdir()
+    args = ("agent.loss=fused", "train.steps=300", "train.time_limit_min=0.001", "train.evaluate_at_end=false")
+    train(make_cfg(*small(tmp_path, *args)), run)
+    frames = load(run / "checkpoints" / "last.pt")["state"]["frames"]
+    with pytest.raises(CheckpointError, match=r"train\.time_limit_min=0\.001 is already spent: .* has run 0\.\d min"):
+        train(make_cfg(*small(tmp_path, *args, "resume=true")), run)
+    assert load(run / "checkpoints" / "last.pt")["state"]["frames"] == frames
+
+
 def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
     proc = _run(*small(tmp_path, "train.steps=100", "resume=true", f"hydra.run.dir={tmp_path / 'empty'}"))
     out, _ = proc.communicate(timeout=120)
