@@ -118,14 +118,14 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             average.load_state_dict(saved.get("policy_average"))
         except ValueError as e:
             raise ckpt.CheckpointError(f"{last}: {e}") from None
-        limit = cfg.train.time_limit_min
-        if limit is not None and state["elapsed_s"] >= 60.0 * float(limit):
+        limit, ran_min = cfg.train.time_limit_min, state["elapsed_s"] / 60.0
+        if limit is not None and ran_min >= float(limit):
             # The limit counts the whole run's wall-clock: resumed under a spent one, the run would train
             # one more batch and redo its end evaluation, which is not what a resume is asked for.
             raise ckpt.CheckpointError(
-                f"train.time_limit_min={limit} is already spent: {last} has run {state['elapsed_s'] / 60:.1f} min "
-                f"(the limit counts the whole run's wall-clock, across resumes); pass a train.time_limit_min above "
-                f"{state['elapsed_s'] / 60:.1f} to continue it, e.g. {state['elapsed_s'] / 60 + 50:.0f} for 50 more minutes")
+                f"train.time_limit_min={limit} is already spent: {last} has run {ran_min:.1f} min (the limit counts "
+                f"the whole run's wall-clock, across resumes); pass a train.time_limit_min above {ran_min:.1f} to "
+                f"continue it, e.g. {ran_min + 50:.0f} for 50 more minutes")
         print(f"resumed {last} at {state['frames']} environment steps, {state['updates']} updates")
     elif last.exists():
         raise ckpt.CheckpointError(f"{run_dir} already holds a checkpoint ({last}); pass resume=true to continue it "
