@@ -92,7 +92,7 @@ class ControllerConfig:
     rest_hold: Optional[bool] = None  # policy only, not in the thesis: once the fall is over (env.rest_hold's torso-speed test), the motors hold that pose and the policy is ignored, as a fall state machine would hand over; a test-time layer on a trained policy, whatever its training env said; null = the checkpoint folder's own choice (its config.yaml's controller.rest_hold, else its env.rest_hold)
     lock_directions: Optional[list[str]] = None  # policy only, not in the thesis: falls sensed within lock_halfwidth_deg of these axes at their start are held locked through the motors and the policy drives the rest (env.lock_directions), a test-time layer on a trained policy; null = the checkpoint folder's own choice, else its env's
     lock_halfwidth_deg: Optional[float] = None  # policy only: env.lock_halfwidth_deg for lock_directions; null = the folder's, else its env's
-    route: Any = None  # not in the thesis: a fall state machine that hands each fall, by the direction its pelvis IMU senses at the fall's start, to another controller: a mapping fall axis (forward | left | backward | right) -> locked | freed | a controller folder (in a folder's config.yaml, relative to it); falls within route_halfwidth_deg of an axis go to its controller (the nearest axis's), the others to this one; null = the checkpoint folder's own choice (off if it names none), {} = off (typed Any: Hydra would merge an override into a typed dict and refuse its new keys)
+    route: Any = None  # not in the thesis: a fall state machine that hands each fall, by the direction its pelvis IMU senses at the fall's start, to another controller: a mapping fall axis (forward | left | backward | right) -> locked | freed | a controller folder (in a folder's config.yaml, relative to it) | mirror:<folder>, that folder's mirror image (a left-trained controller on right falls); falls within route_halfwidth_deg of an axis go to its controller (the nearest axis's), the others to this one; null = the checkpoint folder's own choice (off if it names none), {} = off (typed Any: Hydra would merge an override into a typed dict and refuse its new keys)
     route_halfwidth_deg: Optional[float] = None  # route: how far off an axis a fall still goes to its controller (deg); null = the folder's, else 45 (four 90-deg sectors)
 
 
@@ -283,6 +283,15 @@ def _check_lock(group: str, directions: Any, halfwidth_deg: float | None) -> Non
         raise ConfigError(f"{group}.lock_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
 
 
+#: A ``controller.route`` target with this prefix is that controller folder's mirror image.
+MIRROR_PREFIX = "mirror:"
+
+
+def split_mirror(target: str) -> tuple[bool, str]:
+    """``(True, folder)`` for a route target ``mirror:<folder>``, ``(False, target)`` otherwise."""
+    return (True, target[len(MIRROR_PREFIX):]) if target.startswith(MIRROR_PREFIX) else (False, target)
+
+
 def check_route(route: Any, halfwidth_deg: float | None) -> None:
     """``controller.route`` maps fall axes to ``locked``, ``freed`` or an existing controller folder, and
     ``controller.route_halfwidth_deg`` is an angle in (0, 180]; None skips."""
@@ -292,9 +301,14 @@ def check_route(route: Any, halfwidth_deg: float | None) -> None:
     for axis, target in (route or {}).items():
         if axis not in DIRECTIONS:
             raise ConfigError(f"controller.route: unknown direction {axis!r}; valid choices: {list(DIRECTIONS)}")
-        if str(target) not in BASELINES and not Path(str(target)).exists():
+        mirror, folder = split_mirror(str(target))
+        if mirror and folder in BASELINES:
+            raise ConfigError(f"controller.route.{axis}={target!r}: {folder} is its own mirror image; "
+                              f"{MIRROR_PREFIX!r} takes a run directory / controller folder holding policy.pt")
+        if folder not in BASELINES and not Path(folder).exists():
             raise ConfigError(f"controller.route.{axis}={target!r}: no such controller folder; valid choices: "
-                              "locked, freed, or a run directory / controller folder holding policy.pt")
+                              "locked, freed, or a run directory / controller folder holding policy.pt, "
+                              f"each folder also as {MIRROR_PREFIX}<folder> (its mirror image)")
     if halfwidth_deg is not None and not 0 < halfwidth_deg <= 180:
         raise ConfigError(f"controller.route_halfwidth_deg={halfwidth_deg} must be in (0, 180]")
 

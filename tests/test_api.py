@@ -200,3 +200,37 @@ def test_a_controller_folder_that_routes_backward_falls_hands_them_to_its_neighb
     force = lambda r: [b["max_force_N"] for b in r["cases"]["T0"]["bodies"].values()]  # noqa: E731
     assert force(routed) == force(own) != force(alone)
     assert routed["route"]["backward"]["mirror_average"] is True and "route" not in alone
+
+
+def test_a_route_to_a_mirrored_controller_drives_a_right_fall_as_that_controller_drives_its_left_twin(tmp_path):
+    """controller.route's ``mirror:`` target (``../backward`` in the folder's config.yaml, relative to
+    it): the right fall is driven by the backward controller's mirror image, landing as that
+    controller lands the fall's mirror image (a 90-deg fall), not as it lands the right fall itself."""
+    import shutil
+    from dataclasses import replace
+
+    from omegaconf import OmegaConf
+
+    from safefall.simulation.model import load_model
+    from safefall.simulation.symmetry import mirror_fall
+
+    for name in ("forward", "backward"):
+        shutil.copytree(ROOT / "controllers" / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns("generalise_*", "seeds", "figures", "results.json", "noise.json"))
+    plain = OmegaConf.load(tmp_path / "backward" / "config.yaml")
+    plain.controller.mirror_average, plain.train.mirror_average = False, False  # a policy that is not its own mirror image
+    OmegaConf.save(plain, tmp_path / "backward" / "config.yaml")
+    config = OmegaConf.load(tmp_path / "forward" / "config.yaml")
+    config.controller.route = {"right": "mirror:../backward"}
+    OmegaConf.save(config, tmp_path / "forward" / "config.yaml")
+
+    right = safefall.test_cases("right")[:1]
+    twin = [replace(mirror_fall(right[0], load_model()), name="T0")]
+    routed = safefall.evaluate(tmp_path / "forward", "right", cases=right, control_hz=100.0)
+    on_twin = safefall.evaluate(tmp_path / "backward", "left", cases=twin, control_hz=100.0)
+    on_right = safefall.evaluate(tmp_path / "backward", "right", cases=right, control_hz=100.0)
+    force = lambda r: [c["max_force_N"] for c in r["cases"]["T0"]["categories"].values()]  # noqa: E731
+    assert force(routed) == pytest.approx(force(on_twin), rel=1e-4, abs=1e-3)
+    assert force(routed) != pytest.approx(force(on_right), rel=1e-2, abs=1.0)
+    assert routed["route"]["right"]["mirrored"] is True
+    assert routed["route"]["right"]["checkpoint"] == str(tmp_path / "forward" / "../backward")

@@ -135,6 +135,8 @@ def test_a_learning_rate_decay_outside_its_range_is_refused(make_cfg, override, 
     ("{sideways:locked}", r"controller\.route: unknown direction 'sideways'.*\['forward', 'left', 'backward', 'right'\]"),
     ("{left:no/such/folder}", r"controller\.route\.left='no/such/folder'.*valid choices: locked, freed"),
     ("[left]", r"controller\.route=.*must map fall axes to controllers"),
+    ("{right:'mirror:locked'}", r"controller\.route\.right='mirror:locked': locked is its own mirror image"),
+    ("{right:'mirror:no/such/folder'}", r"controller\.route\.right='mirror:no/such/folder'.*no such controller folder.*mirror:<folder>"),
 ])
 def test_a_route_maps_fall_axes_to_controllers_that_exist(make_cfg, route, message):
     with pytest.raises(ConfigError, match=message):
@@ -146,3 +148,6 @@ def test_a_route_to_locked_and_a_controller_folder_is_valid(make_cfg):
     cfg = make_cfg(f"controller.route={{left:locked,backward:{backward}}}", "controller.route_halfwidth_deg=30")
     validate(cfg)
     assert dict(cfg.controller.route) == {"left": "locked", "backward": str(backward)}
+    mirrored = make_cfg(f"controller.route={{right:'mirror:{backward}'}}")
+    validate(mirrored)
+    assert dict(mirrored.controller.route) == {"right": f"mirror:{backward}"}

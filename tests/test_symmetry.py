@@ -154,3 +154,37 @@ def test_under_mirror_averaging_a_mirrored_fall_ends_as_the_mirror_image_of_the_
     assert gap_plain > 0.05
     assert gap_mean < 1e-3
     assert {p for p in a if a[p]["hit"]} == {p for p in b if b[p]["hit"]}
+
+
+def test_a_mirrored_policy_drives_a_fall_as_the_policy_drives_its_mirror_image():
+    """Mirrored: a(o) = M_a pi(M_o o), so the mirror image of a 100-deg (left) fall under it lands as
+    the fall itself under the policy, part by part (the route's ``mirror:`` target: a left-trained
+    controller on right falls); the plain policy on the mirrored fall lands differently."""
+    from torchrl.envs import ExplorationType, set_exploration_type
+
+    from safefall.api import env_config
+    from safefall.reporting.evaluate import policy_controller, run_falls
+    from safefall.simulation.symmetry import mirrored
+
+    h, keys = default_humanoid(), policy_observation_keys(False)
+    actor = _random_actor()
+    o = torch.randn(4, len(observation_mirror(h, keys).index))
+    act = lambda policy, x: policy(TensorDict(observation=x, batch_size=[4])).get("action")  # noqa: E731
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        torch.testing.assert_close(act(mirrored(actor, h, keys), o), action_mirror(h)(act(actor, observation_mirror(h, keys)(o))))
+
+    fall = _random_arms_fall(100.0)
+    twin = replace(mirror_fall(fall, load_model()), name="twin")
+    env_cfg = env_config()
+
+    def impacts(falls, mirror: bool):
+        controller = policy_controller(actor, env_cfg=env_cfg, mirrored=mirror)
+        assert controller.record().get("mirrored", False) == mirror
+        results, _ = run_falls(env_cfg, controller, falls, control_hz=100.0, substeps=10, seed=0)
+        return results[falls[0].name]["categories"]
+
+    own, mirror_of, plain_on_twin = impacts([fall], False), impacts([twin], True), impacts([twin], False)
+    speed = lambda c: c["impact_velocity_mps"] or 0.0  # noqa: E731 (None: no impact)
+    assert max(abs(speed(own[k]) - speed(mirror_of[k])) for k in own) < 1e-3
+    assert {k for k in own if own[k]["hit"]} == {k for k in mirror_of if mirror_of[k]["hit"]}
+    assert max(abs(speed(own[k]) - speed(plain_on_twin[k])) for k in own) > 0.05

@@ -178,6 +178,8 @@ def test_a_validation_route_is_given_as_axis_target_pairs():
     from safefall.reporting.validation import main
     with pytest.raises(SystemExit, match=r"AXIS=TARGET"):
         main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "left"])
+    with pytest.raises(SystemExit, match=r"--route: .*right='mirror:no/such'.*mirror:<folder>"):
+        main([str(ROOT / "controllers" / "forward"), "--falls", "3", "--route", "right=mirror:no/such"])
 
 
 def test_with_mirror_average_the_policy_column_is_the_checkpoint_alone():

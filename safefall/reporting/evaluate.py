@@ -57,6 +57,7 @@ class Controller:
     env_cfg: Any = None
     env_overrides: dict[str, Any] = field(default_factory=dict)
     mirror_average: bool = False  # a policy acting with the mean of itself and its mirror image
+    mirrored: bool = False  # a policy acting as its mirror image (a route's mirror: target)
     checkpoint: str | None = None  # where a trained policy was loaded from (recorded for route targets)
     routes: dict[str, "Controller"] = field(default_factory=dict)  # controller.route: fall axis -> its controller
     route_halfwidth_deg: float = ROUTE_HALFWIDTH_DEG  # controller.route_halfwidth_deg
@@ -69,6 +70,7 @@ class Controller:
                             for axis, sub in self.routes.items()},
                   "route_halfwidth_deg": self.route_halfwidth_deg} if self.routes else {}
         return {"controller": self.name, **({"mirror_average": True} if self.mirror_average else {}),
+                **({"mirrored": True} if self.mirrored else {}),
                 **({"rest_hold": True} if self.rest_hold else {}), **locked, **routed}
 
     @property
@@ -108,15 +110,19 @@ class Controller:
 
 
 def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = None,
-                      mirror_average: bool = False) -> Controller:
+                      mirror_average: bool = False, mirrored: bool = False) -> Controller:
     """A SAC actor's mean action (tanh of the Gaussian's mean), as the thesis tests it (4.2).
 
     ``mirror_average``: act with the mean of the actor and its mirror image
     (:class:`~safefall.simulation.symmetry.MirrorAveraged`, not in the thesis), so a mirrored
-    fall gets exactly the mirrored commands; results and sweeps record ``"mirror_average": true``."""
+    fall gets exactly the mirrored commands; results and sweeps record ``"mirror_average": true``.
+    ``mirrored``: act as the actor's mirror image (:class:`~safefall.simulation.symmetry.Mirrored`),
+    a left-trained actor driving right falls; recorded as ``"mirrored": true``."""
     device = torch.device(device)
     if mirror_average:
         actor = mirror_averaged_actor(actor, env_cfg)
+    if mirrored:
+        actor = mirror_actor(actor, env_cfg)
 
     @torch.no_grad()
     def act(td: TensorDictBase) -> TensorDictBase:
@@ -124,7 +130,7 @@ def policy_controller(actor, device: str | torch.device = "cpu", env_cfg: Any = 
             out = actor(td.select("observation").to(device))
         return td.set("action", out.get("action").to(td.device))
 
-    return Controller("policy", "motors", act, env_cfg=env_cfg, mirror_average=mirror_average)
+    return Controller("policy", "motors", act, env_cfg=env_cfg, mirror_average=mirror_average, mirrored=mirrored)
 
 
 def mirror_averaged_actor(actor, env_cfg: Any = None):
@@ -132,8 +138,21 @@ def mirror_averaged_actor(actor, env_cfg: Any = None):
     inputs it was trained on (``env_cfg.observe_arms``; the defaults' without an env config)."""
     from safefall.simulation.symmetry import mirror_averaged
 
+    return mirror_averaged(actor, default_humanoid(), _observation_keys(env_cfg))
+
+
+def mirror_actor(actor, env_cfg: Any = None):
+    """``actor``'s mirror image (:class:`~safefall.simulation.symmetry.Mirrored`), with the mirror maps
+    of the inputs it was trained on."""
+    from safefall.simulation.symmetry import mirrored
+
+    return mirrored(actor, default_humanoid(), _observation_keys(env_cfg))
+
+
+def _observation_keys(env_cfg: Any) -> list[str]:
+    """The policy's input keys in the env it was trained in (``env_cfg.observe_arms``; the defaults' without one)."""
     observe_arms = bool(env_cfg.get("observe_arms", False)) if env_cfg is not None else False
-    return mirror_averaged(actor, default_humanoid(), policy_observation_keys(observe_arms))
+    return list(policy_observation_keys(observe_arms))
 
 
 def load_actor(path: str | Path, device: str | torch.device = "cpu"):
@@ -176,7 +195,7 @@ def policy_folder(path: str | Path) -> Path:
 def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_average: bool | None = None,
                 rest_hold: bool | None = None, lock_directions: list[str] | None = None,
                 lock_halfwidth_deg: float | None = None, route: dict[str, str] | None = None,
-                route_halfwidth_deg: float | None = None) -> Controller:
+                route_halfwidth_deg: float | None = None, mirrored: bool = False) -> Controller:
     """Rebuild a trained policy from ``policy.pt`` (or a folder holding it, with its ``config.yaml``).
 
     ``mirror_average`` (see ``policy_controller``): None takes the folder's own choice
@@ -188,17 +207,20 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu", mirror_ave
     axes are held locked from their start and the policy drives the others; None, likewise.
     ``route`` / ``route_halfwidth_deg`` (``controller.route*``, see ``with_route``): falls near those
     axes go to other controllers; None takes the folder's ``controller.route`` (its controller folders
-    relative to the folder, e.g. ``../backward``), else none."""
+    relative to the folder, e.g. ``../backward``), else none. ``mirrored``: the policy acts as its
+    mirror image (``policy_controller``), as a route's ``mirror:`` target does."""
     actor, env_cfg = load_actor(path, device)
-    controller = policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average))
+    controller = policy_controller(actor, device, env_cfg, resolve_mirror_average(path, mirror_average), mirrored)
     controller.checkpoint = str(path)
     layers = resolve_layers(path, {"rest_hold": rest_hold, "lock_directions": lock_directions,
                                    "lock_halfwidth_deg": lock_halfwidth_deg})
     controller.env_overrides = {**controller.env_overrides, **layers}
+    if mirrored and controller.lock_directions:
+        raise ValueError(f"{path} locks falls near {controller.lock_directions} (controller.lock_directions); "
+                         "its mirror image would lock the wrong side. Mirror a controller without lock_directions")
     run = folder_run_config(path)
     if route is None and run is not None:  # a folder's own route: its controller folders relative to it
-        route = {axis: str(target) if str(target) in BASELINES else str(policy_folder(path) / str(target))
-                 for axis, target in (run.controller.get("route") or {}).items()}
+        route = {axis: _relative_target(path, str(target)) for axis, target in (run.controller.get("route") or {}).items()}
     if route_halfwidth_deg is None and run is not None:
         route_halfwidth_deg = run.controller.get("route_halfwidth_deg")
     return with_route(controller, route, route_halfwidth_deg, device)
@@ -210,7 +232,8 @@ def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_d
     """``controller`` as a fall state machine (``controller.route``, not in the thesis): the falls its
     pelvis IMU senses, at their start, within ``halfwidth_deg`` (default 45) of an axis of ``route``
     go to that axis's controller (``locked``, ``freed``, or a controller folder, loaded with its own
-    choices and env, and without a route of its own), the others to ``controller``. Each
+    choices and env, and without a route of its own; ``mirror:<folder>``, that folder's controller
+    as its mirror image, so a left-trained one drives right falls), the others to ``controller``. Each
     controller runs its falls in the env it was trained in, as an exoskeleton that switches
     between controllers at the fall's start would; ``run_falls`` does the split. Empty or None
     ``route``: ``controller`` unchanged."""
@@ -218,12 +241,25 @@ def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_d
         return controller
     from safefall.config import check_route
 
+    from safefall.config import split_mirror
+
     route = {str(axis): str(target) for axis, target in dict(route).items()}
     check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
     routes = {axis: baseline_controller(target, stiffness, damping) if target in BASELINES
-              else load_policy(target, device, route={}) for axis, target in route.items()}
+              else load_policy(split_mirror(target)[1], device, route={}, mirrored=split_mirror(target)[0])
+              for axis, target in route.items()}
     halfwidth = ROUTE_HALFWIDTH_DEG if halfwidth_deg is None else float(halfwidth_deg)
     return replace(controller, routes=routes, route_halfwidth_deg=halfwidth)
+
+
+def _relative_target(folder: str | Path, target: str) -> str:
+    """A route target of the folder's own config.yaml, its controller folder taken relative to the folder (``mirror:`` kept)."""
+    from safefall.config import MIRROR_PREFIX, split_mirror
+
+    if target in BASELINES:
+        return target
+    mirror, path = split_mirror(target)
+    return (MIRROR_PREFIX if mirror else "") + str(policy_folder(folder) / path)
 
 
 #: ``controller`` keys that layer an ``env`` key of the same name on a trained policy at test time,

@@ -198,8 +198,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="with --lock: how far off each axis a fall is locked (default: the folder's, else 37.5)")
     parser.add_argument("--route", default=None, metavar="AXIS=TARGET,...",
                         help="also the policy as a fall state machine (controller.route): falls sensed near each "
-                             "AXIS at their start go to TARGET (locked, freed or a controller folder), e.g. "
-                             "backward=controllers/backward,left=locked; a column 'route' between the policy and locked")
+                             "AXIS at their start go to TARGET (locked, freed, a controller folder, or mirror:FOLDER, "
+                             "its mirror image), e.g. backward=controllers/backward,left=DIR,right=mirror:DIR; "
+                             "a column 'route' between the policy and locked")
     parser.add_argument("--route-halfwidth", type=float, default=None, metavar="DEG",
                         help="with --route: how far off each axis a fall goes to its controller (default 45)")
     parser.add_argument("--json", default=None, help="also write the table here")

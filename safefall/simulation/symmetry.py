@@ -160,3 +160,30 @@ class MirrorAveraged(TensorDictModuleBase):
 def mirror_averaged(policy, humanoid: Humanoid, observation_keys: Sequence[str]) -> MirrorAveraged:
     """:class:`MirrorAveraged` of ``policy`` with the maps of ``humanoid`` and its input ``observation_keys``."""
     return MirrorAveraged(policy, observation_mirror(humanoid, observation_keys), action_mirror(humanoid))
+
+
+class Mirrored(TensorDictModuleBase):
+    """The policy's mirror image (not in the thesis): ``a(o) = M_a pi(M_o o)``.
+
+    A right fall reflected through the sagittal plane is a left fall, so a policy trained on left
+    falls drives right ones this way exactly as it drives their left twins: one sideways controller
+    serves both sides of a fall state machine (``controller.route``'s ``mirror:`` targets). Unlike
+    :class:`MirrorAveraged` it asks nothing of the training distribution; the mirrored falls are the
+    ones the policy saw."""
+
+    def __init__(self, policy, observation_mirror: SignedPermutation, action_mirror: SignedPermutation,
+                 observation_key: str = "observation", action_key: str = "action") -> None:
+        super().__init__()
+        self.policy, self.observation_mirror, self.action_mirror = policy, observation_mirror, action_mirror
+        self.in_keys, self.out_keys = [observation_key], [action_key]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        (obs_key,), (act_key,) = self.in_keys, self.out_keys
+        obs = tensordict.get(obs_key)
+        reflected = TensorDict({obs_key: self.observation_mirror(obs)}, batch_size=tensordict.batch_size, device=obs.device)
+        return tensordict.set(act_key, self.action_mirror(self.policy(reflected).get(act_key)))
+
+
+def mirrored(policy, humanoid: Humanoid, observation_keys: Sequence[str]) -> Mirrored:
+    """:class:`Mirrored` of ``policy`` with the maps of ``humanoid`` and its input ``observation_keys``."""
+    return Mirrored(policy, observation_mirror(humanoid, observation_keys), action_mirror(humanoid))
