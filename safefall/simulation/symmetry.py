@@ -14,6 +14,8 @@ the same physics would produce. ``train.mirror_fraction`` (off by default) train
 Abdolhosseini et al. (2019) and Mittal et al. (2024) for legged robots. Augmentation does not make
 the learned policy mirror-equivariant; :class:`MirrorAveraged` does, at test time
 (``controller.mirror_average``): it acts with the mean of the policy and its mirror image.
+:class:`Mirrored` acts as the mirror image alone, so a policy trained on left falls drives right
+ones (``controller.route``'s ``mirror:`` targets).
 
 The maps are signed permutations derived from the compiled model, not written by hand:
 
