@@ -133,7 +133,17 @@ def mirror_fall(spec: FallSpec, model: mujoco.MjModel) -> FallSpec:
     return replace(spec, name=f"{spec.name} mirrored", direction_deg=-spec.direction_deg, arms=arms)
 
 
-class MirrorAveraged(TensorDictModuleBase):
+class _MirrorWrapper(TensorDictModuleBase):
+    """A policy with the mirror maps of its inputs and commands (the two test-time wrappers below)."""
+
+    def __init__(self, policy, observation_mirror: SignedPermutation, action_mirror: SignedPermutation,
+                 observation_key: str = "observation", action_key: str = "action") -> None:
+        super().__init__()
+        self.policy, self.observation_mirror, self.action_mirror = policy, observation_mirror, action_mirror
+        self.in_keys, self.out_keys = [observation_key], [action_key]
+
+
+class MirrorAveraged(_MirrorWrapper):
     """The policy made mirror-equivariant at test time (not in the thesis):
     ``a(o) = (pi(o) + M_a pi(M_o o)) / 2``.
 
@@ -143,12 +153,6 @@ class MirrorAveraged(TensorDictModuleBase):
     Averaging two tanh-squashed commands stays within the motors' [-1, 1]. Meaningful for
     policies trained on a mirror-invariant distribution (``MIRROR_INVARIANT``): a left-trained
     policy never saw the mirrored (right) inputs. Both inputs go through ``policy`` as one batch."""
-
-    def __init__(self, policy, observation_mirror: SignedPermutation, action_mirror: SignedPermutation,
-                 observation_key: str = "observation", action_key: str = "action") -> None:
-        super().__init__()
-        self.policy, self.observation_mirror, self.action_mirror = policy, observation_mirror, action_mirror
-        self.in_keys, self.out_keys = [observation_key], [action_key]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         (obs_key,), (act_key,) = self.in_keys, self.out_keys
@@ -164,7 +168,7 @@ def mirror_averaged(policy, humanoid: Humanoid, observation_keys: Sequence[str])
     return MirrorAveraged(policy, observation_mirror(humanoid, observation_keys), action_mirror(humanoid))
 
 
-class Mirrored(TensorDictModuleBase):
+class Mirrored(_MirrorWrapper):
     """The policy's mirror image (not in the thesis): ``a(o) = M_a pi(M_o o)``.
 
     A right fall reflected through the sagittal plane is a left fall, so a policy trained on left
@@ -172,12 +176,6 @@ class Mirrored(TensorDictModuleBase):
     serves both sides of a fall state machine (``controller.route``'s ``mirror:`` targets). Unlike
     :class:`MirrorAveraged` it asks nothing of the training distribution; the mirrored falls are the
     ones the policy saw."""
-
-    def __init__(self, policy, observation_mirror: SignedPermutation, action_mirror: SignedPermutation,
-                 observation_key: str = "observation", action_key: str = "action") -> None:
-        super().__init__()
-        self.policy, self.observation_mirror, self.action_mirror = policy, observation_mirror, action_mirror
-        self.in_keys, self.out_keys = [observation_key], [action_key]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         (obs_key,), (act_key,) = self.in_keys, self.out_keys
