@@ -234,3 +234,11 @@ def test_a_route_to_a_mirrored_controller_drives_a_right_fall_as_that_controller
     assert force(routed) != pytest.approx(force(on_right), rel=1e-2, abs=1.0)
     assert routed["route"]["right"]["mirrored"] is True
     assert routed["route"]["right"]["checkpoint"] == str(tmp_path / "forward" / "../backward")
+
+
+def test_mirroring_a_controller_that_locks_one_side_is_refused_naming_why():
+    """Its mirror image would hold the falls of the other side locked: a clear error, not a silent swap."""
+    folder = ROOT / "controllers" / "forward"
+    with pytest.raises(ValueError, match=r"locks falls near \['left'\].*mirror image would lock the wrong side"):
+        load_policy(folder, lock_directions=["left"], mirrored=True)
+    assert load_policy(folder, lock_directions=["left"]).lock_directions == ["left"]

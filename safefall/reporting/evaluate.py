@@ -239,9 +239,7 @@ def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_d
     ``route``: ``controller`` unchanged."""
     if not route:
         return controller
-    from safefall.config import check_route
-
-    from safefall.config import split_mirror
+    from safefall.config import check_route, split_mirror
 
     route = {str(axis): str(target) for axis, target in dict(route).items()}
     check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
