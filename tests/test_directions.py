@@ -121,3 +121,13 @@ def test_cli_says_when_the_policy_acted_mirror_averaged(tmp_path, capsys):
     b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
     main([str(a), "--baseline", str(b)])
     assert "fwd mirror-averaged against locked" in capsys.readouterr().out
+
+
+def test_cli_names_the_axes_a_state_machine_routes_and_which_go_to_a_mirror_image(tmp_path, capsys):
+    a, b = tmp_path / "generalise_policy_routed.json", tmp_path / "generalise_locked.json"
+    route = {"left": {"controller": "policy", "checkpoint": "side"},
+             "right": {"controller": "policy", "mirrored": True, "checkpoint": "side"}}
+    a.write_text(json.dumps(_sweep("policy", lambda p, d, s: d == 90) | {"checkpoint": str(tmp_path / "fwd"), "route": route}))
+    b.write_text(json.dumps(_sweep("locked", lambda p, d, s: d == 0)))
+    main([str(a), "--baseline", str(b)])
+    assert "fwd, routing left/right (mirrored) against locked" in capsys.readouterr().out

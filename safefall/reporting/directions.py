@@ -189,8 +189,9 @@ def _load(path: Path, parser: argparse.ArgumentParser) -> dict[str, Any]:
         folder = folder.parent if folder.suffix == ".pt" else folder
         label = run_label(folder) + (" mirror-averaged" if sweep.get("mirror_average") else "")
         sweep = {**sweep, "controller": label}
-    if sweep.get("route"):  # a fall state machine: say which axes it hands to other controllers
-        sweep = {**sweep, "controller": f"{sweep['controller']}, routing {'/'.join(sweep['route'])}"}
+    if sweep.get("route"):  # a fall state machine: say which axes it hands to other controllers (and which to a mirror image)
+        axes = [f"{axis} (mirrored)" if (target or {}).get("mirrored") else axis for axis, target in sweep["route"].items()]
+        sweep = {**sweep, "controller": f"{sweep['controller']}, routing {'/'.join(axes)}"}
     return sweep
 
 
