@@ -243,8 +243,11 @@ def with_route(controller: Controller, route: dict[str, str] | None, halfwidth_d
 
     route = {str(axis): str(target) for axis, target in dict(route).items()}
     check_route(route, halfwidth_deg)  # a ConfigError (a ValueError) naming the axis or folder
-    routes = {axis: baseline_controller(target, stiffness, damping) if target in BASELINES
-              else load_policy(split_mirror(target)[1], device, route={}, mirrored=split_mirror(target)[0])
+    def load(target: str) -> Controller:
+        mirror, folder = split_mirror(target)
+        return load_policy(folder, device, route={}, mirrored=mirror)
+
+    routes = {axis: baseline_controller(target, stiffness, damping) if target in BASELINES else load(target)
               for axis, target in route.items()}
     halfwidth = ROUTE_HALFWIDTH_DEG if halfwidth_deg is None else float(halfwidth_deg)
     return replace(controller, routes=routes, route_halfwidth_deg=halfwidth)
