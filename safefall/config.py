@@ -162,6 +162,8 @@ class TrainConfig:
     mirror_fraction: float = 0.0  # not in the thesis: share of every minibatch replaced by its mirror twins, reflected through the pilot's sagittal plane (safefall/simulation/symmetry.py; 0.5 = the buffer's falls and their mirror images alike); forward, backward and any only (a left fall mirrors to a right one); 0 = off
     mirror_average: bool = False  # not in the thesis: validate, select and finally evaluate the policy averaged with its mirror image (controller.mirror_average), so the checkpoint kept is the best of the averaged policies, the controller that ships; the run folder's policy then acts averaged by default. forward, backward and any only; False = the policy alone, as the thesis selects
     init_from: Optional[str] = None  # not in the thesis: start the learner's weights (actor, critics, their targets, temperature, policy average, Adam state) from another run's last checkpoint (its run dir or checkpoints/last.pt); the replay buffer, step counts and validation record start fresh. A curriculum: train direction=forward, then direction=any from it. None = off
+    init_actor_from: Optional[str] = None  # not in the thesis: start the actor (and its policy average) from a shipped controller (a folder holding policy.pt, or the file); the critics, temperature and Adam start fresh, so give them train.actor_warmup_steps to learn its values first. Fine-tuning a controller that has no training checkpoint (controllers/any). None = off
+    actor_warmup_steps: int = 0  # not in the thesis: for this many environment steps the actor and the temperature do not move (their learning rates are 0) while the critics learn from the actor's own falls, so fresh critics do not drag a loaded actor off what it does; 0 = off
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
 
@@ -426,11 +428,20 @@ def validate(cfg: Any) -> None:
         if cfg.direction.name not in MIRROR_INVARIANT:
             raise ConfigError(f"train.mirror_average would act on the mirror images of {cfg.direction.name} falls, "
                               f"which training never sees; valid directions with it: {list(MIRROR_INVARIANT)}")
+    if t.get("init_actor_from") and cfg.task.name == "train" and not cfg.resume:
+        if t.get("init_from"):
+            raise ConfigError("train.init_from (a run's whole learner) and train.init_actor_from (a controller's actor "
+                              "alone) both start the actor: give one of them")
+        source = Path(t.init_actor_from)
+        if not (source / "policy.pt" if source.is_dir() else source).is_file():
+            raise ConfigError(f"train.init_actor_from={t.init_actor_from}: no policy.pt there (give a controller "
+                              "folder such as controllers/any, a run directory, or the policy.pt file)")
     if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:
         found = training_checkpoint(t.init_from)
         if not found.is_file():
             raise ConfigError(f"train.init_from={t.init_from}: no training checkpoint at {found} (give a run "
                               "directory that holds checkpoints/last.pt, or the .pt file itself)")
+    positive("train.actor_warmup_steps", t.get("actor_warmup_steps", 0), strict=False)
     if t.validation_hz is not None:
         positive("train.validation_hz", t.validation_hz)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:

@@ -15,6 +15,7 @@ from safefall.checkpoint import CheckpointError, load, save_atomic
 from safefall.config import ConfigError, validate
 from safefall.learning.replay import MirrorAugmentation
 from safefall.learning.train import train
+from safefall.simulation.model import ACTUATED_JOINTS
 
 from conftest import ROOT
 
@@ -195,6 +196,62 @@ def test_starting_from_a_learner_of_another_shape_is_a_clear_error(make_cfg, tmp
 def test_starting_from_a_run_without_a_checkpoint_is_refused_at_start_up(make_cfg, tmp_path):
     with pytest.raises(ConfigError, match=r"train\.init_from=.*no training checkpoint"):
         validate(make_cfg(f"train.init_from={tmp_path}"))
+
+
+def _actor_state(path):
+    return load(path)["actor"]
+
+
+@pytest.mark.parametrize("loss", ["torchrl", "manual"])
+def test_a_run_started_from_a_controllers_actor_holds_it_through_the_warmup(make_cfg, tmp_path, loss):
+    """train.init_actor_from + train.actor_warmup_steps: the shipped actor acts and stays as it was
+    (and the temperature with it) while the fresh critics learn."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    common = ("train.evaluate_at_end=false", f"agent.loss={loss}", "agent.version=v2")
+    train(make_cfg(*small(tmp_path, "train.steps=150", *common)), first)
+    results = train(make_cfg(*small(tmp_path, "train.steps=200", "train.actor_warmup_steps=1000", *common,
+                                    f"train.init_actor_from={first}")), second)
+    assert results["train"]["updates"] > 50
+    was, now = _actor_state(first / "policy.pt"), _actor_state(second / "last_policy.pt")
+    assert all(torch.equal(was[k], now[k]) for k in was)
+    saved = load(second / "checkpoints" / "last.pt")
+    loss_tensors = list(saved["loss"].values())  # the loss's own actor, the one its updates move, is the loaded one
+    assert all(any(v.shape == u.shape and torch.equal(v, u) for u in loss_tensors) for v in was.values())
+    assert float(saved["loss"]["log_alpha"].exp()) == pytest.approx(1.0 / len(ACTUATED_JOINTS))  # agent.alpha_init 1
+    assert saved["optimizer"]["param_groups"][0]["lr"] == 0.0 and saved["optimizer"]["param_groups"][1]["lr"] > 0
+
+
+def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg, tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
+    train(make_cfg(*small(tmp_path, "train.steps=300", "train.actor_warmup_steps=150", "train.evaluate_at_end=false",
+                          "agent.lr=2e-3", f"train.init_actor_from={first}")), second)
+    was, now = _actor_state(first / "policy.pt"), _actor_state(second / "last_policy.pt")
+    assert not all(torch.equal(was[k], now[k]) for k in was)
+    assert load(second / "checkpoints" / "last.pt")["optimizer"]["param_groups"][0]["lr"] == 2e-3
+
+
+def test_starting_from_a_controller_of_another_shape_is_a_clear_error(make_cfg, tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
+    with pytest.raises(CheckpointError, match=r"agent\.hidden_units"):
+        train(make_cfg(*small(tmp_path, "train.steps=40", "agent.hidden_units=16", f"train.init_actor_from={first}")),
+              second)
+
+
+def test_starting_from_a_folder_without_a_policy_or_from_two_sources_is_refused(make_cfg, tmp_path):
+    with pytest.raises(ConfigError, match=r"train\.init_actor_from=.*no policy\.pt"):
+        validate(make_cfg(f"train.init_actor_from={tmp_path}"))
+    with pytest.raises(ConfigError, match=r"give one of them"):
+        validate(make_cfg(f"train.init_actor_from={ROOT / 'controllers' / 'any'}", f"train.init_from={tmp_path}"))
+    with pytest.raises(ConfigError, match=r"train\.actor_warmup_steps"):
+        validate(make_cfg("train.actor_warmup_steps=-1"))
 
 
 def test_a_policy_trained_on_normalised_inputs_reloads_with_them(make_cfg, tmp_path):

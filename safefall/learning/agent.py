@@ -309,6 +309,35 @@ class LearningRateDecay:
             group["lr"] = base * self.factor(frames)
 
 
+class ActorWarmup:
+    """Not in the thesis (``train.actor_warmup_steps``, 0 = off): the actor's and the temperature's
+    learning rates are 0 for the first ``steps`` environment steps, so only the critics learn.
+
+    Why: a run started from a shipped controller (``train.init_actor_from``) has a good actor and
+    fresh critics. Updated at once, the actor would follow the fresh critics' random gradients off
+    what it does. Held still, it collects its own falls while the critics learn their values, as in
+    the policy-only warm starts of offline-to-online RL. Runs after :class:`LearningRateDecay`'s
+    ``apply``, whose rates it overrides during the warm-up and leaves in force after it; past the
+    warm-up it restores the configured rates once (a run resumed past it restores them too)."""
+
+    def __init__(self, optimizer: torch.optim.Optimizer, steps: int):
+        self.steps = int(steps)
+        self._optimizer = optimizer
+        self._base = {i: float(optimizer.param_groups[i]["lr"]) for i in (0, 2)}  # actor, alpha: the config's
+        self._restored = False
+
+    def active(self, frames: int) -> bool:
+        return frames < self.steps
+
+    def apply(self, frames: int) -> None:
+        """Hold the actor and alpha for ``frames`` steps, or give them back their rates once past."""
+        if self.steps <= 0 or (self._restored and not self.active(frames)):
+            return
+        for i, base in self._base.items():
+            self._optimizer.param_groups[i]["lr"] = 0.0 if self.active(frames) else base
+        self._restored = not self.active(frames)
+
+
 def _actor_parameters(loss) -> list[torch.nn.Parameter]:
     """The policy's trainable parameters inside either loss module."""
     if hasattr(loss, "actor_net"):  # the fused loss

@@ -28,7 +28,7 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt, provenance
 from safefall.checkpoint import write_json_atomic
-from safefall.learning.agent import (UPDATE_ORDERS, LearningRateDecay, PolicyAverage, loss_phases, make_loss_module,
+from safefall.learning.agent import (UPDATE_ORDERS, ActorWarmup, LearningRateDecay, PolicyAverage, loss_phases, make_loss_module,
                                     make_optimizer, make_sac_agent)
 from safefall.config import fall_sampler
 from safefall.reporting.evaluate import evaluate, format_table, policy_controller
@@ -75,6 +75,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                             input_scale)
     optimizer = make_optimizer(loss, cfg.agent)
     lr_decay = LearningRateDecay(optimizer, int(cfg.agent.lr_decay_steps), float(cfg.agent.lr_decay_to))
+    warmup = ActorWarmup(optimizer, int(cfg.train.get("actor_warmup_steps", 0)))  # after train.init_actor_from
     average = PolicyAverage(actor, float(cfg.agent.policy_average_tau))  # what is validated and shipped
     rewrite, n_step = fall and bool(cfg.agent.rewrite), int(cfg.agent.get("n_step", 1))
 
@@ -133,6 +134,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     elif cfg.train.get("init_from"):
         start_from(cfg.train.init_from, loss, optimizer, average)
         print(f"learner weights from {cfg.train.init_from}; replay buffer, step counts and validation start fresh")
+    elif cfg.train.get("init_actor_from"):
+        start_actor_from(cfg.train.init_actor_from, actor, average)
+        print(f"actor from {cfg.train.init_actor_from}; critics and temperature fresh, the actor held for "
+              f"{warmup.steps} steps while they learn")
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     provenance.record(run_dir, "resume" if cfg.resume else "start")  # seeds reproduce per machine
     logger = Logger(cfg, run_dir, resume_id=state["wandb_id"])
@@ -174,6 +179,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             update_debt += frames * float(cfg.train.updates_per_step)
             n_updates, update_debt = int(update_debt), update_debt - int(update_debt)
             lr_decay.apply(state["frames"])
+            warmup.apply(state["frames"])
             for _ in range(n_updates):
                 if prioritised:  # the batch carries its importance weights; the loss writes back td_error
                     out = prioritised_update(buffer, update, device)
@@ -481,6 +487,27 @@ def start_from(source: str | Path, loss, optimizer, average: PolicyAverage) -> N
             f"came from): {str(e).splitlines()[0][:200]}") from None
     for group, lr in zip(optimizer.param_groups, lrs):
         group["lr"] = lr
+
+
+def start_actor_from(source: str | Path, actor, average: PolicyAverage) -> None:
+    """``train.init_actor_from``: the actor (and the policy average, which starts equal to it) of a
+    shipped controller, ``policy.pt`` alone; everything else is this run's fresh learner (not in the
+    thesis). The controller's architecture must be this run's; its env is not checked beyond the
+    observation and action sizes, so train it on the env it was trained in (its config.yaml)."""
+    path = Path(source)
+    file = path / "policy.pt" if path.is_dir() else path
+    saved = ckpt.load(file)
+    if not isinstance(saved, dict) or "actor" not in saved:
+        raise ckpt.CheckpointError(f"train.init_actor_from={source}: {file} is not a shipped policy (policy.pt "
+                                   "holds the actor's state dict under 'actor')")
+    try:
+        actor.load_state_dict(saved["actor"])
+    except (RuntimeError, KeyError) as e:
+        raise ckpt.CheckpointError(
+            f"train.init_actor_from={source}: its actor does not fit this run's ({saved.get('hidden_layers')} x "
+            f"{saved.get('hidden_units')} there; agent.hidden_layers, agent.hidden_units, agent.normalise_inputs and "
+            f"the observation must match): {str(e).splitlines()[0][:200]}") from None
+    average.module.load_state_dict(actor.state_dict())
 
 
 def save_policy(path: Path, actor, input_scale: torch.Tensor, cfg: Any) -> None:
