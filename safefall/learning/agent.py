@@ -317,8 +317,9 @@ class ActorWarmup:
     fresh critics. Updated at once, the actor would follow the fresh critics' random gradients off
     what it does. Held still, it collects its own falls while the critics learn their values, as in
     the policy-only warm starts of offline-to-online RL. Runs after :class:`LearningRateDecay`'s
-    ``apply``, whose rates it overrides during the warm-up and leaves in force after it; past the
-    warm-up it restores the configured rates once (a run resumed past it restores them too)."""
+    ``apply``, whose rates it overrides during the warm-up and leaves in force after it: past the
+    warm-up it gives back the configured rate only to a group it still holds at 0, so a decayed
+    actor rate set in the same call stands (a run resumed past the warm-up is given them back too)."""
 
     def __init__(self, optimizer: torch.optim.Optimizer, steps: int):
         self.steps = int(steps)
@@ -334,7 +335,11 @@ class ActorWarmup:
         if self.steps <= 0 or (self._restored and not self.active(frames)):
             return
         for i, base in self._base.items():
-            self._optimizer.param_groups[i]["lr"] = 0.0 if self.active(frames) else base
+            group = self._optimizer.param_groups[i]
+            if self.active(frames):
+                group["lr"] = 0.0
+            elif group["lr"] == 0.0:
+                group["lr"] = base
         self._restored = not self.active(frames)
 
 

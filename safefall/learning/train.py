@@ -28,8 +28,8 @@ from tensordict import TensorDictBase
 
 from safefall import checkpoint as ckpt, provenance
 from safefall.checkpoint import write_json_atomic
-from safefall.learning.agent import (UPDATE_ORDERS, ActorWarmup, LearningRateDecay, PolicyAverage, loss_phases, make_loss_module,
-                                    make_optimizer, make_sac_agent)
+from safefall.learning.agent import (UPDATE_ORDERS, ActorWarmup, LearningRateDecay, PolicyAverage, loss_phases,
+                                    make_loss_module, make_optimizer, make_sac_agent)
 from safefall.config import fall_sampler
 from safefall.reporting.evaluate import evaluate, format_table, policy_controller
 from safefall.reporting.plots import learning_curve_figure, save as save_figure
