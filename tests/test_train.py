@@ -184,13 +184,14 @@ def test_a_run_started_from_another_takes_its_learner_and_starts_its_own_record(
     assert now["optimizer"]["param_groups"][0]["lr"] == 1e-3  # but the rates are this run's
 
 
-def test_starting_from_a_learner_of_another_shape_is_a_clear_error(make_cfg, tmp_path):
+@pytest.mark.parametrize("start", ["init_from", "init_actor_from"])
+def test_starting_from_a_learner_or_controller_of_another_shape_is_a_clear_error(make_cfg, tmp_path, start):
     first, second = tmp_path / "first", tmp_path / "second"
     first.mkdir()
     second.mkdir()
     train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
     with pytest.raises(CheckpointError, match=r"agent\.hidden_units"):
-        train(make_cfg(*small(tmp_path, "train.steps=40", "agent.hidden_units=16", f"train.init_from={first}")), second)
+        train(make_cfg(*small(tmp_path, "train.steps=40", "agent.hidden_units=16", f"train.{start}={first}")), second)
 
 
 def test_starting_from_a_run_without_a_checkpoint_is_refused_at_start_up(make_cfg, tmp_path):
@@ -248,16 +249,6 @@ def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg
     was, now = _actor_state(first / "policy.pt"), _actor_state(second / "last_policy.pt")
     assert not all(torch.equal(was[k], now[k]) for k in was)
     assert load(second / "checkpoints" / "last.pt")["optimizer"]["param_groups"][0]["lr"] == 2e-3
-
-
-def test_starting_from_a_controller_of_another_shape_is_a_clear_error(make_cfg, tmp_path):
-    first, second = tmp_path / "first", tmp_path / "second"
-    first.mkdir()
-    second.mkdir()
-    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
-    with pytest.raises(CheckpointError, match=r"agent\.hidden_units"):
-        train(make_cfg(*small(tmp_path, "train.steps=40", "agent.hidden_units=16", f"train.init_actor_from={first}")),
-              second)
 
 
 def test_starting_from_a_folder_without_a_policy_or_from_two_sources_is_refused(make_cfg, tmp_path):
