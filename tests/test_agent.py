@@ -8,7 +8,8 @@ from omegaconf import OmegaConf
 from torch import nn
 from torchrl.data import Bounded
 
-from safefall.learning.agent import PolicyAverage, input_scaled_init_, make_loss_module, make_sac_agent, target_entropy
+from safefall.learning.agent import (ActorWarmup, LearningRateDecay, PolicyAverage, input_scaled_init_, make_loss_module,
+                                    make_sac_agent, target_entropy)
 from safefall.config import AgentConfig
 
 
@@ -161,3 +162,17 @@ def test_critic_layer_norm_normalises_every_hidden_layer_of_the_critics_only(los
                         ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
                         ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool)}, [n])
     assert torch.isfinite(loss(batch)["loss_qvalue"])
+
+
+def test_the_warmup_holds_the_actor_and_alpha_and_leaves_a_decayed_rate_in_force_after_it():
+    params = [torch.nn.Parameter(torch.zeros(1)) for _ in range(3)]
+    optimizer = torch.optim.Adam([{"params": [params[0]], "lr": 1e-3}, {"params": [params[1]], "lr": 2e-3},
+                                  {"params": [params[2]], "lr": 3e-4}])
+    decay, warmup = LearningRateDecay(optimizer, 1000, 0.1), ActorWarmup(optimizer, 100)
+    rates = []
+    for frames in (50, 500):
+        decay.apply(frames)
+        warmup.apply(frames)
+        rates.append([g["lr"] for g in optimizer.param_groups])
+    assert rates[0] == [0.0, pytest.approx(2e-3 * 0.955), 0.0]  # the critics learn, decayed
+    assert rates[1] == [pytest.approx(1e-3 * 0.55), pytest.approx(2e-3 * 0.55), 3e-4]  # the decay's rate, alpha's own

@@ -224,21 +224,6 @@ def test_a_run_started_from_a_controllers_actor_holds_it_through_the_warmup(make
     assert saved["optimizer"]["param_groups"][0]["lr"] == 0.0 and saved["optimizer"]["param_groups"][1]["lr"] > 0
 
 
-def test_the_warmup_holds_the_actor_and_alpha_and_leaves_a_decayed_rate_in_force_after_it():
-    from safefall.learning.agent import ActorWarmup, LearningRateDecay
-    params = [torch.nn.Parameter(torch.zeros(1)) for _ in range(3)]
-    optimizer = torch.optim.Adam([{"params": [params[0]], "lr": 1e-3}, {"params": [params[1]], "lr": 2e-3},
-                                  {"params": [params[2]], "lr": 3e-4}])
-    decay, warmup = LearningRateDecay(optimizer, 1000, 0.1), ActorWarmup(optimizer, 100)
-    rates = []
-    for frames in (50, 500):
-        decay.apply(frames)
-        warmup.apply(frames)
-        rates.append([g["lr"] for g in optimizer.param_groups])
-    assert rates[0] == [0.0, pytest.approx(2e-3 * 0.955), 0.0]  # the critics learn, decayed
-    assert rates[1] == [pytest.approx(1e-3 * 0.55), pytest.approx(2e-3 * 0.55), 3e-4]  # the decay's rate, alpha's own
-
-
 def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg, tmp_path):
     first, second = tmp_path / "first", tmp_path / "second"
     first.mkdir()
