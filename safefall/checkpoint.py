@@ -61,6 +61,12 @@ def training_checkpoint(source: str | Path) -> Path:
     return path / "checkpoints" / "last.pt" if path.is_dir() else path
 
 
+def policy_file(source: str | Path) -> Path:
+    """A controller's policy: ``policy.pt`` of a run directory or controller folder, or the file given."""
+    path = Path(source)
+    return path / "policy.pt" if path.is_dir() else path
+
+
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> Any:
     path = Path(path)
     if not path.is_file():

@@ -14,7 +14,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from safefall.checkpoint import training_checkpoint
+from safefall.checkpoint import policy_file, training_checkpoint
 from safefall.simulation.actuation import MotorConfig, SetpointConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
@@ -432,8 +432,7 @@ def validate(cfg: Any) -> None:
         if t.get("init_from"):
             raise ConfigError("train.init_from (a run's whole learner) and train.init_actor_from (a controller's actor "
                               "alone) both start the actor: give one of them")
-        source = Path(t.init_actor_from)
-        if not (source / "policy.pt" if source.is_dir() else source).is_file():
+        if not policy_file(t.init_actor_from).is_file():
             raise ConfigError(f"train.init_actor_from={t.init_actor_from}: no policy.pt there (give a controller "
                               "folder such as controllers/any, a run directory, or the policy.pt file)")
     if t.get("init_from") and cfg.task.name == "train" and not cfg.resume:

@@ -325,22 +325,17 @@ class ActorWarmup:
         self.steps = int(steps)
         self._optimizer = optimizer
         self._base = {i: float(optimizer.param_groups[i]["lr"]) for i in (0, 2)}  # actor, alpha: the config's
-        self._restored = False
-
-    def active(self, frames: int) -> bool:
-        return frames < self.steps
 
     def apply(self, frames: int) -> None:
         """Hold the actor and alpha for ``frames`` steps, or give them back their rates once past."""
-        if self.steps <= 0 or (self._restored and not self.active(frames)):
+        if self.steps <= 0:
             return
         for i, base in self._base.items():
             group = self._optimizer.param_groups[i]
-            if self.active(frames):
+            if frames < self.steps:
                 group["lr"] = 0.0
             elif group["lr"] == 0.0:
                 group["lr"] = base
-        self._restored = not self.active(frames)
 
 
 def _actor_parameters(loss) -> list[torch.nn.Parameter]:

@@ -494,8 +494,7 @@ def start_actor_from(source: str | Path, actor, average: PolicyAverage) -> None:
     shipped controller, ``policy.pt`` alone; everything else is this run's fresh learner (not in the
     thesis). The controller's architecture must be this run's; its env is not checked beyond the
     observation and action sizes, so train it on the env it was trained in (its config.yaml)."""
-    path = Path(source)
-    file = path / "policy.pt" if path.is_dir() else path
+    file = ckpt.policy_file(source)
     saved = ckpt.load(file)
     if not isinstance(saved, dict) or "actor" not in saved:
         raise ckpt.CheckpointError(f"train.init_actor_from={source}: {file} is not a shipped policy (policy.pt "

@@ -164,7 +164,7 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     from safefall.learning.agent import make_sac_agent
 
     path = Path(path)
-    file = path / "policy.pt" if path.is_dir() else path
+    file = ckpt.policy_file(path)
     if not file.is_file():
         raise ckpt.CheckpointError(f"no policy at {path}: expected a policy.pt file or a folder holding one "
                                    "(a training run directory or a controllers/<name>/ folder)")
