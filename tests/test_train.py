@@ -236,6 +236,20 @@ def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg
     assert load(second / "checkpoints" / "last.pt")["optimizer"]["param_groups"][0]["lr"] == 2e-3
 
 
+def test_validations_while_the_warmup_holds_the_actor_are_in_the_curve_and_never_selected(make_cfg, tmp_path):
+    """They score the loaded actor, not the run: a fine-tune ships the best of what it learned."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
+    train(make_cfg(*small(tmp_path, "train.steps=300", "train.actor_warmup_steps=150", "train.validate_every_steps=50",
+                          "train.evaluate_at_end=false", f"train.init_actor_from={first}")), second)
+    curve = json.loads((second / "curve.json").read_text())
+    held = [row for row in curve["curve"] if row["env_steps"] < 150]
+    assert held and not any(row["best"] for row in held)
+    assert curve["selected"]["env_steps"] >= 150
+
+
 def test_starting_from_a_folder_without_a_policy_or_from_two_sources_is_refused(make_cfg, tmp_path):
     with pytest.raises(ConfigError, match=r"train\.init_actor_from=.*no policy\.pt"):
         validate(make_cfg(f"train.init_actor_from={tmp_path}"))

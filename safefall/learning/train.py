@@ -210,11 +210,13 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
                                                       or done):
             state["elapsed_s"] = time.perf_counter() - t_start
-            row = _validate(validator, average.module, device, state, window, cfg)
+            row = _validate(validator, average.module, device, state, window, cfg,
+                            selectable=state["frames"] >= warmup.steps)
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
-                           f"{' (best so far)' if row['best'] else ''}")
+                           f"{' (best so far)' if row['best'] else ''}"
+                           f"{' (actor held: not selectable)' if state['frames'] < warmup.steps else ''}")
             last_val = state["frames"]
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
@@ -329,13 +331,18 @@ def make_update(loss, optimizer, target_update, compile: bool = False, order: st
     return update
 
 
-def _validate(validator: Validator, actor, device, state: dict, window: dict[str, deque], cfg: Any) -> dict[str, Any]:
+def _validate(validator: Validator, actor, device, state: dict, window: dict[str, deque], cfg: Any,
+              selectable: bool = True) -> dict[str, Any]:
     """Score the mean action (mirror-averaged with ``train.mirror_average``), append the
-    learning-curve row, keep the actor if it is the best."""
+    learning-curve row, keep the actor if it is the best. A row scored while
+    ``train.actor_warmup_steps`` holds the actor (``selectable`` false) is in the curve but is never
+    selected: it scores the loaded or initial actor, not what this run learned, and a fine-tune under
+    a new reward would otherwise ship the controller it started from whenever its head-hit rate
+    does not beat it."""
     score = validator(policy_controller(actor, device, cfg.env, bool(cfg.train.get("mirror_average", False))))
     best = state["best"]
-    is_best = score.better_than(None if best is None else Score(best["validation_head_hit_rate"],
-                                                                best["validation_head_velocity_mps"], 0, 0))
+    is_best = selectable and score.better_than(
+        None if best is None else Score(best["validation_head_hit_rate"], best["validation_head_velocity_mps"], 0, 0))
     row = {"env_steps": state["frames"], "updates": state["updates"], "wall_clock_s": round(state["elapsed_s"], 1),
            "validation_head_hit_rate": score.head_hit_rate, "validation_head_velocity_mps": score.head_velocity_mps,
            "test_head_hits": score.test_head_hits, "test_cases": score.test_cases,
