@@ -203,17 +203,25 @@ def _actor_state(path):
     return load(path)["actor"]
 
 
+def _fine_tune(make_cfg, tmp_path, first: tuple, second: tuple):
+    """Train a first run (150 steps, ``first``'s overrides), then a second (``second``'s) started
+    from its actor with train.init_actor_from; returns both run folders and the second's results."""
+    runs = tmp_path / "first", tmp_path / "second"
+    for run in runs:
+        run.mkdir()
+    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false", *first)), runs[0])
+    results = train(make_cfg(*small(tmp_path, "train.evaluate_at_end=false", *second,
+                                    f"train.init_actor_from={runs[0]}")), runs[1])
+    return *runs, results
+
+
 @pytest.mark.parametrize("loss", ["torchrl", "manual"])
 def test_a_run_started_from_a_controllers_actor_holds_it_through_the_warmup(make_cfg, tmp_path, loss):
     """train.init_actor_from + train.actor_warmup_steps: the shipped actor acts and stays as it was
     (and the temperature with it) while the fresh critics learn."""
-    first, second = tmp_path / "first", tmp_path / "second"
-    first.mkdir()
-    second.mkdir()
-    common = ("train.evaluate_at_end=false", f"agent.loss={loss}", "agent.version=v2")
-    train(make_cfg(*small(tmp_path, "train.steps=150", *common)), first)
-    results = train(make_cfg(*small(tmp_path, "train.steps=200", "train.actor_warmup_steps=1000", *common,
-                                    f"train.init_actor_from={first}")), second)
+    common = (f"agent.loss={loss}", "agent.version=v2")
+    first, second, results = _fine_tune(make_cfg, tmp_path, common,
+                                        ("train.steps=200", "train.actor_warmup_steps=1000", *common))
     assert results["train"]["updates"] > 50
     was, now = _actor_state(first / "policy.pt"), _actor_state(second / "last_policy.pt")
     assert all(torch.equal(was[k], now[k]) for k in was)
@@ -225,12 +233,8 @@ def test_a_run_started_from_a_controllers_actor_holds_it_through_the_warmup(make
 
 
 def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg, tmp_path):
-    first, second = tmp_path / "first", tmp_path / "second"
-    first.mkdir()
-    second.mkdir()
-    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
-    train(make_cfg(*small(tmp_path, "train.steps=300", "train.actor_warmup_steps=150", "train.evaluate_at_end=false",
-                          "agent.lr=2e-3", f"train.init_actor_from={first}")), second)
+    first, second, _ = _fine_tune(make_cfg, tmp_path, (),
+                                  ("train.steps=300", "train.actor_warmup_steps=150", "agent.lr=2e-3"))
     was, now = _actor_state(first / "policy.pt"), _actor_state(second / "last_policy.pt")
     assert not all(torch.equal(was[k], now[k]) for k in was)
     assert load(second / "checkpoints" / "last.pt")["optimizer"]["param_groups"][0]["lr"] == 2e-3
@@ -238,12 +242,8 @@ def test_past_the_warmup_the_loaded_actor_learns_at_its_configured_rate(make_cfg
 
 def test_validations_while_the_warmup_holds_the_actor_are_in_the_curve_and_never_selected(make_cfg, tmp_path):
     """They score the loaded actor, not the run: a fine-tune ships the best of what it learned."""
-    first, second = tmp_path / "first", tmp_path / "second"
-    first.mkdir()
-    second.mkdir()
-    train(make_cfg(*small(tmp_path, "train.steps=150", "train.evaluate_at_end=false")), first)
-    train(make_cfg(*small(tmp_path, "train.steps=300", "train.actor_warmup_steps=150", "train.validate_every_steps=50",
-                          "train.evaluate_at_end=false", f"train.init_actor_from={first}")), second)
+    _, second, _ = _fine_tune(make_cfg, tmp_path, (),
+                              ("train.steps=300", "train.actor_warmup_steps=150", "train.validate_every_steps=50"))
     curve = json.loads((second / "curve.json").read_text())
     held = [row for row in curve["curve"] if row["env_steps"] < 150]
     assert held and not any(row["best"] for row in held)
