@@ -210,13 +210,13 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
                                                       or done):
             state["elapsed_s"] = time.perf_counter() - t_start
-            row = _validate(validator, average.module, device, state, window, cfg,
-                            selectable=state["frames"] >= warmup.steps)
+            held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
+            row = _validate(validator, average.module, device, state, window, cfg, selectable=not held)
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
                            f"{' (best so far)' if row['best'] else ''}"
-                           f"{' (actor held: not selectable)' if state['frames'] < warmup.steps else ''}")
+                           f"{' (actor held: not selectable)' if held else ''}")
             last_val = state["frames"]
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
