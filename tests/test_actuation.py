@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from safefall.simulation.actuation import MotorConfig, Motors, Servo, SetpointConfig, torque_speed_limits
+from safefall.simulation.actuation import FirmwareLimits, MotorConfig, Motors, Servo, SetpointConfig, torque_speed_limits
 from safefall.simulation.env import FallEnv
 from safefall.simulation.falls import FixedFalls, test_cases
 from safefall.simulation.model import ACTUATED_JOINTS, Humanoid, load_model
@@ -23,9 +23,11 @@ def test_envelope_gives_full_torque_at_stall_and_none_at_no_load_speed():
     np.testing.assert_allclose(low, [-1.0, -1.0, -1.0, -1.0, -0.5])
 
 
-def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: float, no_load: float = 10.0):
+def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: float, no_load: float = 10.0,
+                     firmware: MotorConfig | None = None):
     """A full-torque command on one actuated joint of a floating, weightless humanoid, through the
-    env's motor model every physics step; returns that joint's angle and speed over time."""
+    env's motor model (and ``firmware``'s limits) every physics step; returns that joint's angle
+    and speed over time."""
     m = load_model(timestep_s=timestep)
     m.opt.gravity[:] = 0.0
     h = Humanoid(m)
@@ -36,8 +38,11 @@ def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: flo
     command = np.zeros(len(ACTUATED_JOINTS))
     command[joint] = 1.0
     q, qd = [], []
+    limits = FirmwareLimits(1, h.actuated_ranges, h.gear, firmware or MotorConfig())
+    limits.reset(0, d.qpos[h.actuated_qpos])
     for _ in range(int(round(seconds / timestep))):
-        d.ctrl[:] = motors.command(0, command, d.qvel[h.actuated_dof])
+        limited = limits.command(0, command, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
+        d.ctrl[:] = motors.command(0, limited, d.qvel[h.actuated_dof])
         mujoco.mj_step(m, d)
         q.append(d.qpos[h.actuated_qpos[joint]])
         qd.append(d.qvel[h.actuated_dof[joint]])
@@ -325,3 +330,34 @@ def test_set_points_and_a_hold_residual_exclude_each_other():
 def test_a_margin_that_leaves_no_target_range_is_rejected():
     with pytest.raises(ValueError, match="margin_deg=15"):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, setpoint=_setpoint(margin_deg=15.0))
+
+
+@pytest.mark.parametrize("joint,start_deg", [(KNEE, -150.0), (HIP_Y, -100.0)])
+def test_full_torque_on_a_free_joint_stays_within_the_firmware_speed_limit(joint, start_deg):
+    _, qd, _ = _weightless_push(joint, start_deg, 0.5, 1e-3, firmware=MotorConfig(speed_limit_radps=4.0))
+    assert np.abs(qd).max() > 3.5  # it did spin up
+    assert np.abs(qd).max() <= 4.0 + 0.5  # rad/s; measured 4.42 (knee) and 4.29 (hip): the cut acts once per 1 ms physics step
+
+
+def test_firmware_end_stops_hold_a_full_torque_push_short_of_the_range_end():
+    """The knee driven at full torque toward its extension end from deep flexion: without firmware
+    limits it reaches the end (the test above); with 8 deg soft ends it stops inside them."""
+    q, _, (_, high) = _weightless_push(KNEE, -60.0, 1.0, 1e-3, firmware=MotorConfig(soft_end_deg=8.0))
+    assert np.degrees(high - q.max()) > 5.0  # deg short of the end; measured 7.4
+
+
+def test_firmware_limits_leave_a_command_inside_them_alone():
+    h = Humanoid(load_model())
+    limits = FirmwareLimits(1, h.actuated_ranges, h.gear, MotorConfig(speed_limit_radps=5.0, soft_end_deg=8.0))
+    q0 = h.actuated_ranges.mean(axis=1)
+    limits.reset(0, q0)
+    command = np.linspace(-1.0, 1.0, len(ACTUATED_JOINTS))
+    np.testing.assert_array_equal(limits.command(0, command, q0, np.full(len(ACTUATED_JOINTS), 4.0)), command)
+
+
+@pytest.mark.parametrize("motor,match", [({"speed_limit_radps": 0.0}, "speed_limit_radps"),
+                                         ({"soft_end_deg": 16.0}, "soft_end_deg"),
+                                         ({"limit_damping_nms_per_rad": -1.0}, "limit_damping")])
+def test_firmware_limits_that_cannot_hold_are_rejected(motor, match):
+    with pytest.raises(ValueError, match=match):
+        FallEnv(FixedFalls(test_cases("forward")[:1]), 1, motor=MotorConfig(**motor))

@@ -57,6 +57,10 @@ class MotorConfig:
 
     envelope: bool = True  # limit torque by joint speed (off: the thesis's ideal torque source)
     no_load_speed_radps: float = 10.0  # joint speed at which a motor's torque reaches zero (see safefall/simulation/actuation.py)
+    speed_limit_radps: Optional[float] = None  # not in the thesis: firmware speed limit; past it a motor does not drive its joint and brakes the excess (limit_damping); null = off
+    soft_end_deg: Optional[float] = None  # not in the thesis: firmware end stops this far inside each range end; there a motor does not drive toward the end and pushes back (limit_stiffness, limit_damping); null = off
+    limit_stiffness_nm_per_rad: float = 1000.0  # firmware end stop: torque per rad inside it
+    limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30 and more make the ankles chatter at the limit)
 
 
 @dataclass
@@ -137,6 +141,69 @@ class Servo:
         else:
             self.target[env] += np.clip(goal - self.target[env], -self.max_step, self.max_step)
         return np.clip(self.kp * (self.target[env] - q) - self.kd * qd, -1.0, 1.0)
+
+
+class FirmwareLimits:
+    """Software limits of N falls' actuated joints, inside the mechanical ones (``env.motor``'s
+    ``speed_limit_radps`` and ``soft_end_deg``; not in the thesis, off by default).
+
+    Exoskeleton drives run such limits in firmware: the mechanical end stops and the motors'
+    no-load speed bound what the hardware can do, software end stops and a speed limit keep a
+    controller away from them. Here they are issue 17's lever against E5 that a torque policy
+    cannot trade off: the range-end and joint-speed costs (``env.reward``) were weighed against
+    the head and lost (docs/experiments.md). Once per physics step, on the command (fraction of
+    peak torque) after the policy and before the torque-speed envelope:
+
+    * inside a soft end (the last ``soft_end_deg`` of a range, or half a joint's starting distance
+      from that end where that is less: the rubric's E5 rule, so standing's hip adduction 5 deg
+      from its end is not pushed) the command toward the end is cut to zero and a spring-damper
+      (``limit_stiffness`` per rad of depth, ``limit_damping`` per rad/s toward the end) pushes
+      back. A joint that starts at an end (the knee at -2 deg) is pushed there only past the end.
+    * past ``speed_limit_radps`` the command with the motion is cut to zero and ``limit_damping``
+      per rad/s of excess brakes it; gravity and impacts can still spin a joint past the limit.
+    """
+
+    def __init__(self, num_envs: int, ranges: np.ndarray, gear: np.ndarray, cfg: MotorConfig):
+        if cfg.speed_limit_radps is not None and cfg.speed_limit_radps <= 0:
+            raise ValueError(f"env.motor.speed_limit_radps must be positive or null (off), got {cfg.speed_limit_radps}")
+        width = ranges[:, 1] - ranges[:, 0]
+        if cfg.soft_end_deg is not None and not 0 < np.radians(cfg.soft_end_deg) < width.min() / 2:
+            raise ValueError(f"env.motor.soft_end_deg must be positive and below {np.degrees(width.min()) / 2:g} deg "
+                             f"(half the narrowest range), or null (off), got {cfg.soft_end_deg}")
+        if cfg.limit_stiffness_nm_per_rad < 0 or cfg.limit_damping_nms_per_rad < 0:
+            raise ValueError(f"env.motor.limit_stiffness_nm_per_rad and limit_damping_nms_per_rad must be >= 0, got "
+                             f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
+        self.speed = None if cfg.speed_limit_radps is None else float(cfg.speed_limit_radps)
+        self.end = None if cfg.soft_end_deg is None else float(np.radians(cfg.soft_end_deg))
+        self.ranges = ranges
+        self.k = cfg.limit_stiffness_nm_per_rad / gear  # fraction of peak torque per rad
+        self.d = cfg.limit_damping_nms_per_rad / gear
+        self.low, self.high = np.tile(ranges[:, 0], (num_envs, 1)), np.tile(ranges[:, 1], (num_envs, 1))
+
+    @property
+    def active(self) -> bool:
+        return self.speed is not None or self.end is not None
+
+    def reset(self, env: int, q0: np.ndarray) -> None:
+        """A new fall from joint angles ``q0``: each soft end, narrowed for a joint that starts near it."""
+        if self.end is None:
+            return
+        lo, hi = self.ranges[:, 0], self.ranges[:, 1]
+        self.low[env] = lo + np.minimum(self.end, np.maximum(q0 - lo, 0.0) / 2)
+        self.high[env] = hi - np.minimum(self.end, np.maximum(hi - q0, 0.0) / 2)
+
+    def command(self, env: int, command: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The command of fall ``env`` within the limits, at joint angles ``q`` and speeds ``qd``."""
+        if self.end is not None:
+            over_hi, over_lo = q - self.high[env], self.low[env] - q
+            push_hi = np.minimum(command, 0.0) - self.k * over_hi - self.d * np.maximum(qd, 0.0)
+            push_lo = np.maximum(command, 0.0) + self.k * over_lo + self.d * np.maximum(-qd, 0.0)
+            command = np.where(over_hi > 0, push_hi, np.where(over_lo > 0, push_lo, command))
+        if self.speed is not None:
+            excess = np.abs(qd) - self.speed
+            braked = np.where(command * qd > 0, 0.0, command) - np.sign(qd) * self.d * excess
+            command = np.where(excess > 0, braked, command)
+        return np.clip(command, -1.0, 1.0)
 
 
 def torque_speed_limits(speed: np.ndarray, no_load_speed: float) -> tuple[np.ndarray, np.ndarray]:

@@ -65,7 +65,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from safefall.simulation import reward as R
-from safefall.simulation.actuation import MotorConfig, Motors, Servo, SetpointConfig, delay_steps
+from safefall.simulation.actuation import FirmwareLimits, MotorConfig, Motors, Servo, SetpointConfig, delay_steps
 from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, nearest_axis
 from safefall.simulation.impacts import ImpactRecorder
 from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
@@ -230,6 +230,8 @@ class FallEnv(EnvBase):
                              no_load_speed=float(motor.no_load_speed_radps),
                              delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
                              rng=self.rng)
+        limits = FirmwareLimits(n, h.actuated_ranges, h.gear, motor)
+        self.limits = limits if limits.active and actuation == "motors" else None
         setpoint = setpoint or SetpointConfig()
         self.servo = (Servo(n, h.actuated_ranges, h.gear, setpoint, self.timestep)
                       if setpoint.enabled and actuation == "motors" else None)
@@ -366,6 +368,8 @@ class FallEnv(EnvBase):
         self._q0_actuated[i] = d.qpos[h.actuated_qpos]
         if self.servo is not None:
             self.servo.reset(i, self._q0_actuated[i])
+        if self.limits is not None:
+            self.limits.reset(i, self._q0_actuated[i])
         mujoco.mj_forward(m, d)
         self._step_count[i] = 0
         self._p_prev[i] = h.weighted_com_height(d)
@@ -433,6 +437,8 @@ class FallEnv(EnvBase):
                     command = self.servo.command(i, goal, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
                 else:
                     command = action
+                if self.limits is not None:  # firmware limits on every command, the policy's or a hold's
+                    command = self.limits.command(i, command, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
                 if self.servo is not None:
                     self._activation[i] += command / self.substeps
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
