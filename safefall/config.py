@@ -515,11 +515,11 @@ def validate(cfg: Any) -> None:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")
     positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
+    narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())  # deg: soft ends and set-point margins
     if e.motor.speed_limit_radps is not None:
         positive("env.motor.speed_limit_radps", e.motor.speed_limit_radps)
     if e.motor.soft_end_deg is not None:
         positive("env.motor.soft_end_deg", e.motor.soft_end_deg)
-        narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())
         if e.motor.soft_end_deg * 2 >= narrowest:
             raise ConfigError(f"env.motor.soft_end_deg={e.motor.soft_end_deg} leaves no free range: it must be below "
                               f"{narrowest / 2:g} deg, half the narrowest actuated joint's range")
@@ -527,7 +527,6 @@ def validate(cfg: Any) -> None:
     positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
     sp = e.setpoint
     positive("env.setpoint.margin_deg", sp.margin_deg, strict=False)
-    narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())
     if sp.margin_deg * 2 >= narrowest:
         raise ConfigError(f"env.setpoint.margin_deg={sp.margin_deg} leaves no target range: it must be below "
                           f"{narrowest / 2:g} deg, half the narrowest actuated joint's range")

@@ -60,7 +60,7 @@ class MotorConfig:
     speed_limit_radps: Optional[float] = None  # not in the thesis: firmware speed limit; past it a motor does not drive its joint and brakes the excess (limit_damping); null = off
     soft_end_deg: Optional[float] = None  # not in the thesis: firmware end stops this far inside each range end; there a motor does not drive toward the end and pushes back (limit_stiffness, limit_damping); null = off
     limit_stiffness_nm_per_rad: float = 1000.0  # firmware end stop: torque per rad inside it
-    limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (a stronger brake makes the light feet overshoot: docs/model.md)
+    limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30-100 made the feet swing at 8-12 rad/s at a 3 rad/s limit: docs/model.md)
 
 
 @dataclass
