@@ -518,6 +518,10 @@ def validate(cfg: Any) -> None:
     narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())  # deg: soft ends and set-point margins
     if e.motor.speed_limit_radps is not None:
         positive("env.motor.speed_limit_radps", e.motor.speed_limit_radps)
+        if e.motor.speed_limit_band_radps >= e.motor.speed_limit_radps:
+            raise ConfigError(f"env.motor.speed_limit_band_radps={e.motor.speed_limit_band_radps} must be below "
+                              f"env.motor.speed_limit_radps={e.motor.speed_limit_radps}: the drive fades over the band below the limit")
+    positive("env.motor.speed_limit_band_radps", e.motor.speed_limit_band_radps, strict=False)
     if e.motor.soft_end_deg is not None:
         positive("env.motor.soft_end_deg", e.motor.soft_end_deg)
         if e.motor.soft_end_deg * 2 >= narrowest:

@@ -15,6 +15,7 @@ from safefall.simulation.symmetry import action_mirror
 
 KNEE = ACTUATED_JOINTS.index("knee_right")
 HIP_Y = ACTUATED_JOINTS.index("hip_y_right")
+ANKLE = ACTUATED_JOINTS.index("ankle_y_right")
 
 
 def test_envelope_gives_full_torque_at_stall_and_none_at_no_load_speed():
@@ -24,7 +25,7 @@ def test_envelope_gives_full_torque_at_stall_and_none_at_no_load_speed():
 
 
 def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: float, no_load: float = 10.0,
-                     firmware: MotorConfig | None = None):
+                     firmware: MotorConfig | None = None, torque: float = 1.0):
     """A full-torque command on one actuated joint of a floating, weightless humanoid, through the
     env's motor model (and ``firmware``'s limits) every physics step; returns that joint's angle
     and speed over time."""
@@ -36,12 +37,16 @@ def _weightless_push(joint: int, start_deg: float, seconds: float, timestep: flo
     mujoco.mj_forward(m, d)
     motors = Motors(1, len(ACTUATED_JOINTS), no_load_speed=no_load)
     command = np.zeros(len(ACTUATED_JOINTS))
-    command[joint] = 1.0
+    command[joint] = torque
     q, qd = [], []
     limits = FirmwareLimits(1, h.actuated_ranges, h.gear, firmware or MotorConfig())
     limits.reset(0, d.qpos[h.actuated_qpos])
+    damping = m.dof_damping[h.actuated_dof].copy()
     for _ in range(int(round(seconds / timestep))):
         limited = limits.command(0, command, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
+        if limits.implicit:  # as FallEnv._advance applies the implicit brake
+            m.dof_damping[h.actuated_dof] = damping + limits.damping[0]
+            d.qfrc_applied[h.actuated_dof] = limits.bias[0]
         d.ctrl[:] = motors.command(0, limited, d.qvel[h.actuated_dof])
         mujoco.mj_step(m, d)
         q.append(d.qpos[h.actuated_qpos[joint]])
@@ -339,6 +344,29 @@ def test_full_torque_on_a_free_joint_stays_within_the_firmware_speed_limit(joint
     assert np.abs(qd).max() <= 4.0 + 0.5  # rad/s; measured 4.42 (knee) and 4.29 (hip): the cut acts once per 1 ms physics step
 
 
+def test_a_speed_limit_band_keeps_a_light_foot_from_chattering_past_the_limit():
+    """The ankle driven at 41 Nm (the firmware candidate's command in T0) in the air at 1 kHz: cut
+    at 6 rad/s, one step of drive spins the light foot about 1 rad/s past the limit before the next
+    cut; fading the drive over 1 rad/s below the limit holds it there."""
+    cut = MotorConfig(speed_limit_radps=6.0)
+    _, qd_cut, _ = _weightless_push(ANKLE, -45.0, 0.2, 1e-3, firmware=cut, torque=0.41)
+    _, qd_band, _ = _weightless_push(ANKLE, -45.0, 0.2, 1e-3, firmware=replace(cut, speed_limit_band_radps=1.0),
+                                     torque=0.41)
+    assert qd_cut.max() > 7.0  # rad/s; measured 7.76
+    assert 5.5 < qd_band.max() <= 6.1  # measured 6.00
+
+
+def test_an_implicit_brake_holds_a_light_foot_where_a_strong_explicit_one_oscillates():
+    """A full-torque ankle in the air at the training's 5 ms under a 3 rad/s limit with a 100 Nms/rad
+    brake: computed from the step's starting speed the brake overshoots and the foot swings back
+    and forth; as implicit joint damping it settles at the limit."""
+    strong = MotorConfig(speed_limit_radps=3.0, limit_damping_nms_per_rad=100.0)
+    _, qd_explicit, _ = _weightless_push(ANKLE, -30.0, 0.5, 5e-3, firmware=strong)
+    _, qd_implicit, _ = _weightless_push(ANKLE, -30.0, 0.5, 5e-3, firmware=replace(strong, implicit_brake=True))
+    assert qd_explicit[50:].std() > 5.0  # rad/s over the last 0.25 s; measured 13.2
+    assert qd_implicit[50:].std() < 0.5  # measured 0.05
+
+
 def test_firmware_end_stops_hold_a_full_torque_push_short_of_the_range_end():
     """The knee driven at full torque toward its extension end from deep flexion: without firmware
     limits it reaches the end (the test above); with 8 deg soft ends it stops inside them."""
@@ -357,7 +385,8 @@ def test_firmware_limits_leave_a_command_inside_them_alone():
 
 @pytest.mark.parametrize("motor,match", [({"speed_limit_radps": 0.0}, "speed_limit_radps"),
                                          ({"soft_end_deg": 16.0}, "soft_end_deg"),
-                                         ({"limit_damping_nms_per_rad": -1.0}, "limit_damping")])
+                                         ({"limit_damping_nms_per_rad": -1.0}, "limit_damping"),
+                                         ({"speed_limit_radps": 4.0, "speed_limit_band_radps": 4.0}, "band")])
 def test_firmware_limits_that_cannot_hold_are_rejected(motor, match):
     with pytest.raises(ValueError, match=match):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, motor=MotorConfig(**motor))

@@ -46,6 +46,8 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.motor.no_load_speed_radps=0", "env.motor.no_load_speed_radps"),
     ("env.motor.speed_limit_radps=-1", "env.motor.speed_limit_radps"),
     ("env.motor.soft_end_deg=15", "env.motor.soft_end_deg"),
+    ("env.motor.speed_limit_band_radps=-1", "env.motor.speed_limit_band_radps"),
+    (("env.motor.speed_limit_radps=3", "env.motor.speed_limit_band_radps=3"), "speed_limit_band_radps=3"),
     ("env.motor.limit_damping_nms_per_rad=-1", "env.motor.limit_damping_nms_per_rad"),
     ("env.setpoint.margin_deg=15", "env.setpoint.margin_deg"),
     ("env.setpoint.stiffness_nm_per_rad=0", "env.setpoint.stiffness_nm_per_rad"),
@@ -56,7 +58,7 @@ def test_defaults_are_the_thesis_values(make_cfg):
 ])
 def test_bad_values_are_rejected_naming_the_key(make_cfg, override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
-        validate(make_cfg(override))
+        validate(make_cfg(*((override,) if isinstance(override, str) else override)))
 
 
 def test_a_set_point_action_and_a_torque_residual_are_rejected_together(make_cfg):

@@ -61,6 +61,8 @@ class MotorConfig:
     soft_end_deg: Optional[float] = None  # not in the thesis: firmware end stops this far inside each range end; there a motor does not drive toward the end and pushes back (limit_stiffness, limit_damping); null = off
     limit_stiffness_nm_per_rad: float = 1000.0  # firmware end stop: torque per rad inside it
     limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30-100 made the feet swing at 8-12 rad/s at a 3 rad/s limit: docs/model.md)
+    speed_limit_band_radps: float = 0.0  # not in the thesis: the drive with the motion fades linearly to zero over this band below speed_limit_radps, as the envelope fades at the no-load speed; 0 = cut at the limit, which chatters (one 1 ms step of drive spins a light foot 1 rad/s past it)
+    implicit_brake: bool = False  # not in the thesis: brake past the speed limit as joint damping, which MuJoCo's Euler integrator treats implicitly (stable at any damping), capped at the motor's peak torque; off = a torque from the step's starting speed, which makes the light feet oscillate above about 10 Nms/rad at 5 ms
 
 
 @dataclass
@@ -161,6 +163,16 @@ class FirmwareLimits:
       back. A joint that starts at an end (the knee at -2 deg) is pushed there only past the end.
     * past ``speed_limit_radps`` the command with the motion is cut to zero and ``limit_damping``
       per rad/s of excess brakes it; gravity and impacts can still spin a joint past the limit.
+
+    The brake is a torque computed from the physics step's starting speed. Explicit damping of a
+    light body is stable only below about ``2 x inertia / timestep``: the foot with its armature,
+    at the training's 5 ms, near 10 Nms/rad, so a stronger brake makes the feet oscillate instead
+    of slowing them. With ``implicit_brake`` the brake is joint damping instead (``damping`` and
+    ``bias``, which the env writes into ``dof_damping`` and ``qfrc_applied`` every physics step):
+    MuJoCo's Euler integrator integrates damping implicitly, at the step's end speed, so it is
+    stable at any value. Its torque, ``damping x (speed - limit)``, is capped at what the motor
+    has left after the (braking) command: ``peak x (1 - |command|)``. The brake is the motor's,
+    but it is not in ``ctrl`` (nor the actuator force the rubric reads, nor Eq. 4.7's cost).
     """
 
     def __init__(self, num_envs: int, ranges: np.ndarray, gear: np.ndarray, cfg: MotorConfig):
@@ -170,6 +182,10 @@ class FirmwareLimits:
         if cfg.soft_end_deg is not None and not 0 < np.radians(cfg.soft_end_deg) < width.min() / 2:
             raise ValueError(f"env.motor.soft_end_deg must be positive and below {np.degrees(width.min()) / 2:g} deg "
                              f"(half the narrowest range), or null (off), got {cfg.soft_end_deg}")
+        if cfg.speed_limit_band_radps < 0 or (cfg.speed_limit_radps is not None
+                                              and cfg.speed_limit_band_radps >= cfg.speed_limit_radps):
+            raise ValueError(f"env.motor.speed_limit_band_radps must be >= 0 and below speed_limit_radps "
+                             f"({cfg.speed_limit_radps}), got {cfg.speed_limit_band_radps}")
         if cfg.limit_stiffness_nm_per_rad < 0 or cfg.limit_damping_nms_per_rad < 0:
             raise ValueError(f"env.motor.limit_stiffness_nm_per_rad and limit_damping_nms_per_rad must be >= 0, got "
                              f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
@@ -179,6 +195,12 @@ class FirmwareLimits:
         self.k = cfg.limit_stiffness_nm_per_rad / gear  # fraction of peak torque per rad
         self.d = cfg.limit_damping_nms_per_rad / gear
         self.low, self.high = np.tile(ranges[:, 0], (num_envs, 1)), np.tile(ranges[:, 1], (num_envs, 1))
+        self.implicit = bool(cfg.implicit_brake) and self.speed is not None
+        self.band = float(cfg.speed_limit_band_radps)
+        self.gear = gear
+        self.damping_nms = float(cfg.limit_damping_nms_per_rad)
+        self.damping = np.zeros((num_envs, len(gear)))  # implicit brake: joint damping (Nms/rad) this physics step
+        self.bias = np.zeros((num_envs, len(gear)))  # and the torque (Nm) that makes it brake the excess only
 
     @property
     def active(self) -> bool:
@@ -201,8 +223,17 @@ class FirmwareLimits:
             command = np.where(over_hi > 0, push_hi, np.where(over_lo > 0, push_lo, command))
         if self.speed is not None:
             excess = np.abs(qd) - self.speed
-            braked = np.where(command * qd > 0, 0.0, command) - np.sign(qd) * self.d * excess
-            command = np.where(excess > 0, braked, command)
+            if self.band > 0:  # fade the drive with the motion over the band below the limit
+                fade = np.clip(-excess / self.band, 0.0, 1.0)
+                command = np.where(command * qd > 0, command * fade, command)
+            braked = np.where(command * qd > 0, 0.0, command)
+            if self.implicit:  # joint damping d: torque -d x (end speed - limit), at most what the motor has left
+                command = np.clip(np.where(excess > 0, braked, command), -1.0, 1.0)
+                room = self.gear * (1.0 - np.abs(command))
+                d = np.where(excess > 0, np.minimum(self.damping_nms, room / np.maximum(excess, 1e-9)), 0.0)
+                self.damping[env], self.bias[env] = d, d * self.speed * np.sign(qd)
+                return command
+            command = np.where(excess > 0, braked - np.sign(qd) * self.d * excess, command)
         return np.clip(command, -1.0, 1.0)
 
 

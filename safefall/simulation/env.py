@@ -232,6 +232,7 @@ class FallEnv(EnvBase):
                              rng=self.rng)
         limits = FirmwareLimits(n, h.actuated_ranges, h.gear, motor)
         self.limits = limits if limits.active and actuation == "motors" else None
+        self._dof_damping = base.dof_damping[h.actuated_dof].copy()  # the joints' own damping, under an implicit brake
         setpoint = setpoint or SetpointConfig()
         self.servo = (Servo(n, h.actuated_ranges, h.gear, setpoint, self.timestep)
                       if setpoint.enabled and actuation == "motors" else None)
@@ -439,6 +440,9 @@ class FallEnv(EnvBase):
                     command = action
                 if self.limits is not None:  # firmware limits on every command, the policy's or a hold's
                     command = self.limits.command(i, command, d.qpos[h.actuated_qpos], d.qvel[h.actuated_dof])
+                    if self.limits.implicit:  # its brake as damping the integrator treats implicitly
+                        m.dof_damping[h.actuated_dof] = self._dof_damping + self.limits.damping[i]
+                        d.qfrc_applied[h.actuated_dof] = self.limits.bias[i]
                 if self.servo is not None:
                     self._activation[i] += command / self.substeps
                 d.ctrl[:] = self.motors.command(i, command, d.qvel[h.actuated_dof])
