@@ -134,6 +134,29 @@ def task_render(cfg: DictConfig, out: Path) -> None:
     print("written: " + ", ".join(str(p) for p in paths))
 
 
+CONF = Path(__file__).resolve().parent.parent / "conf"
+
+
+def check_preset_direction(preset: str | None, direction: str, conf: Path = CONF) -> None:
+    """A preset with per-direction parts (``conf/preset_direction/{preset}_{direction}.yaml``) but
+    none for ``direction`` would silently train without them (the group is optional): refuse it,
+    naming the directions it has. A preset with no such parts (``thesis``) is the same everywhere."""
+    if not preset:
+        return
+    parts = sorted(p.stem[len(preset) + 1:] for p in (conf / "preset_direction").glob(f"{preset}_*.yaml"))
+    parts = [d for d in parts if "_" not in d]  # fast_firmware_forward is not fast's part
+    if parts and direction not in parts:
+        raise ConfigError(f"preset={preset} has no part for direction={direction}; valid directions: {parts}")
+
+
+def _choice(group: str) -> str | None:
+    """The option Hydra composed for a config group (None outside Hydra or when none was)."""
+    try:
+        return HydraConfig.get().runtime.choices.get(group)
+    except ValueError:
+        return None
+
+
 def command_line() -> list[str]:
     """This job's command-line overrides (none outside Hydra)."""
     try:
@@ -167,6 +190,8 @@ def follow_policy_direction(cfg: DictConfig, overrides: list[str]) -> DictConfig
 def run_task(cfg: DictConfig) -> None:
     cfg = follow_policy_direction(cfg, command_line())
     try:
+        if cfg.task.name == "train":
+            check_preset_direction(_choice("preset"), str(cfg.direction.name))
         validate(cfg)
     except ConfigError as err:
         sys.exit(f"safefall: configuration error: {err}")

@@ -156,8 +156,9 @@ def test_a_controller_folder_that_locks_sideways_falls_hands_them_to_the_locked_
     case = safefall.test_cases("left")[:1]
     held = safefall.evaluate(tmp_path, "left", cases=case, control_hz=100.0)
     assert held["lock_directions"] == ["left", "right"] and held["lock_halfwidth_deg"] == 37.5
-    other = safefall.evaluate(ROOT / "controllers" / "forward", "left", cases=case, control_hz=100.0,
-                              lock_directions=["left"])
+    # another policy in the same env: controllers/forward runs under firmware limits, which act on the hold too
+    other = safefall.evaluate(ROOT / "controllers" / "curves" / "forward-v2-shipped-curriculum-mirror-s2", "left",
+                              cases=case, control_hz=100.0, lock_directions=["left"])
     force = lambda r: [b["max_force_N"] for b in r["cases"]["T0"]["bodies"].values()]  # noqa: E731
     assert force(held) == force(other)
     free = safefall.evaluate(tmp_path, "left", cases=case, control_hz=100.0, lock_directions=[])

@@ -611,20 +611,37 @@ def test_the_fast_presets_forward_part_can_be_left_out(make_cfg):
     assert cfg.env.reward.upright == 0 and cfg.agent.hidden_units == 256 and cfg.train.time_limit_min == 50
 
 
-@pytest.mark.parametrize("direction", ["forward", "backward"])
-def test_fast_preset_is_the_configuration_that_trained_the_shipped_controller(make_cfg, direction):
-    """`python run.py preset=fast direction=D` retrains controllers/D: every setting in its
+@pytest.mark.parametrize("preset,direction,folder", [
+    ("fast_firmware", "forward", "forward"),
+    ("fast", "forward", "curves/forward-v2-shipped-curriculum-mirror-s2"),  # fast_firmware's start
+    ("fast", "backward", "backward")])
+def test_a_preset_is_the_configuration_that_trained_the_shipped_controller(make_cfg, preset, direction, folder):
+    """`python run.py preset=P direction=D` retrains the shipped controller: every setting in its
     config.yaml is what the preset composes, and a key added since is at its default. How long the
     run went (train.steps, train.time_limit_min) may differ where it was resumed to more steps
     (`resume=true`, which may change nothing else); its curve.json says how far it went."""
-    preset = OmegaConf.to_container(make_cfg("preset=fast", f"direction={direction}"))
+    preset = OmegaConf.to_container(make_cfg(f"preset={preset}", f"direction={direction}"))
     default = OmegaConf.to_container(make_cfg(f"direction={direction}"))
-    shipped = OmegaConf.to_container(OmegaConf.load(ROOT / "controllers" / direction / "config.yaml"))
+    shipped = OmegaConf.to_container(OmegaConf.load(ROOT / "controllers" / folder / "config.yaml"))
     how_long_and_how_reported = {"progress", "steps", "time_limit_min"}  # train keys a resume may change
     for section in ("agent", "env", "train", "direction"):
         got, want, base = _flat(preset[section]), _flat(shipped[section]), _flat(default[section])
         for key in set(got) - (how_long_and_how_reported if section == "train" else set()):
             assert got[key] == want.get(key, base[key]), f"{section}.{key}"
+
+
+def test_the_firmware_preset_starts_from_a_shipped_folder_and_refuses_other_directions(make_cfg):
+    """preset=fast_firmware fine-tunes a kept controller under firmware limits; it has a forward part
+    only, and a direction without one is refused instead of training the bare fast preset."""
+    from safefall.tasks import check_preset_direction
+
+    cfg = make_cfg("preset=fast_firmware", "direction=forward")
+    assert (ROOT / cfg.train.init_actor_from / "policy.pt").is_file()
+    assert cfg.env.motor.speed_limit_radps == 6.0 and cfg.env.motor.speed_limit_band_radps == 2.0
+    check_preset_direction("fast_firmware", "forward")
+    check_preset_direction("fast", "backward")
+    with pytest.raises(ConfigError, match=r"direction=backward; valid directions: \['forward'\]"):
+        check_preset_direction("fast_firmware", "backward")
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:

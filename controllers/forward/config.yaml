@@ -25,6 +25,19 @@ env:
   motor:
     envelope: true
     no_load_speed_radps: 10.0
+    speed_limit_radps: 6.0
+    soft_end_deg: 8.0
+    limit_stiffness_nm_per_rad: 1000.0
+    limit_damping_nms_per_rad: 10.0
+    speed_limit_band_radps: 2.0
+    implicit_brake: false
+  setpoint:
+    enabled: false
+    margin_deg: 5.0
+    stiffness_nm_per_rad: 300.0
+    damping_nms_per_rad: 30.0
+    max_rate_radps: null
+    relative: false
   physics:
     solver_iterations: 50
     contact_solref:
@@ -67,7 +80,7 @@ env:
     strength_diagonal_fraction: 0.0
     named_arms_fraction: 0.0
     named_arms_jitter_deg: 10.0
-    strength_curriculum_steps: 300000
+    strength_curriculum_steps: 0
     strength_curriculum_start: 0.25
   reward:
     impact: 3.0e-06
@@ -108,7 +121,7 @@ agent:
   lr: 0.0003
   critic_lr: 0.001
   alpha_lr: 0.0003
-  alpha_init: 1.0
+  alpha_init: 0.08
   alpha_scale: per_actuator
   gamma: 0.99
   tau: 0.01
@@ -135,8 +148,8 @@ agent:
   priority_alpha: 0.0
   priority_beta: 0.4
 train:
-  steps: 961600
-  time_limit_min: 90.0
+  steps: 3000000
+  time_limit_min: 55.0
   init_random_steps: 1000
   steps_per_batch: 10
   updates_per_step: 0.25
@@ -154,6 +167,8 @@ train:
   mirror_fraction: 0.5
   mirror_average: true
   init_from: null
+  init_actor_from: controllers/curves/forward-v2-shipped-curriculum-mirror-s2
+  actor_warmup_steps: 100000
   probe_cache_dir: null
   progress: false
 wandb:
@@ -162,10 +177,10 @@ wandb:
   entity: null
   group: null
   tags: []
-seed: 2
+seed: 1
 device: cpu
 threads: 1
-resume: true
+resume: false
 checkpoint: null
 cases: null
 baseline: locked
