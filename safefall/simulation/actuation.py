@@ -163,6 +163,9 @@ class FirmwareLimits:
       back. A joint that starts at an end (the knee at -2 deg) is pushed there only past the end.
     * past ``speed_limit_radps`` the command with the motion is cut to zero and ``limit_damping``
       per rad/s of excess brakes it; gravity and impacts can still spin a joint past the limit.
+      With ``speed_limit_band_radps`` the command with the motion fades linearly to zero over that
+      band below the limit instead of being cut at it: at 1 kHz, one step of uncut drive spins a
+      light foot about 1 rad/s past the limit (``tests/test_actuation.py``).
 
     The brake is a torque computed from the physics step's starting speed. Explicit damping of a
     light body is stable only below about ``2 x inertia / timestep``: the foot with its armature,
