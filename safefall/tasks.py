@@ -143,8 +143,9 @@ def check_preset_direction(preset: str | None, direction: str, conf: Path = CONF
     naming the directions it has. A preset with no such parts (``thesis``) is the same everywhere."""
     if not preset:
         return
-    parts = sorted(p.stem[len(preset) + 1:] for p in (conf / "preset_direction").glob(f"{preset}_*.yaml"))
-    parts = [d for d in parts if "_" not in d]  # fast_firmware_forward is not fast's part
+    from safefall.simulation.falls import ANY, DIRECTIONS
+
+    parts = [d for d in (*DIRECTIONS, ANY) if (conf / "preset_direction" / f"{preset}_{d}.yaml").is_file()]
     if parts and direction not in parts:
         raise ConfigError(f"preset={preset} has no part for direction={direction}; valid directions: {parts}")
 

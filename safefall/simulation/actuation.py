@@ -201,7 +201,6 @@ class FirmwareLimits:
         self.implicit = bool(cfg.implicit_brake) and self.speed is not None
         self.band = float(cfg.speed_limit_band_radps)
         self.gear = gear
-        self.damping_nms = float(cfg.limit_damping_nms_per_rad)
         self.damping = np.zeros((num_envs, len(gear)))  # implicit brake: joint damping (Nms/rad) this physics step
         self.bias = np.zeros((num_envs, len(gear)))  # and the torque (Nm) that makes it brake the excess only
 
@@ -233,7 +232,7 @@ class FirmwareLimits:
             if self.implicit:  # joint damping d: torque -d x (end speed - limit), at most what the motor has left
                 command = np.clip(np.where(excess > 0, braked, command), -1.0, 1.0)
                 room = self.gear * (1.0 - np.abs(command))
-                d = np.where(excess > 0, np.minimum(self.damping_nms, room / np.maximum(excess, 1e-9)), 0.0)
+                d = np.where(excess > 0, np.minimum(self.d * self.gear, room / np.maximum(excess, 1e-9)), 0.0)
                 self.damping[env], self.bias[env] = d, d * self.speed * np.sign(qd)
                 return command
             command = np.where(excess > 0, braked - np.sign(qd) * self.d * excess, command)
