@@ -164,6 +164,7 @@ class TrainConfig:
     init_from: Optional[str] = None  # not in the thesis: start the learner's weights (actor, critics, their targets, temperature, policy average, Adam state) from another run's last checkpoint (its run dir or checkpoints/last.pt); the replay buffer, step counts and validation record start fresh. A curriculum: train direction=forward, then direction=any from it. None = off
     init_actor_from: Optional[str] = None  # not in the thesis: start the actor (and its policy average) from a shipped controller (a folder holding policy.pt, or the file); the critics, temperature and Adam start fresh, so give them train.actor_warmup_steps to learn its values first. Fine-tuning a controller that has no training checkpoint (controllers/any). None = off
     actor_warmup_steps: int = 0  # not in the thesis: for this many environment steps the actor and the temperature do not move (their learning rates are 0) while the critics learn from the actor's own falls, so fresh critics do not drag a loaded actor off what it does; its validations are in the curve but never selected (they score the loaded actor, not the run); 0 = off
+    firmware_from_steps: int = 0  # not in the thesis: env.motor's firmware limits (soft_end_deg, speed_limit_radps) act on training and validation falls only from this many environment steps on; before, the motors are bare. A run learns on the bare motors first and is fine-tuned under the limits it ships with, in one run; validations before the switch are in the curve but never selected (they score another env). 0 = the limits from the first step
     probe_cache_dir: Optional[str] = None  # where probe results are cached (default ~/.cache/safefall)
     progress: bool = True  # progress bar
 
@@ -267,6 +268,23 @@ def as_dataclass(cls: type, node: Any) -> Any:
     data = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node)
     names = {f.name for f in fields(cls)}
     return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def firmware_configured(env_cfg: Any) -> bool:
+    """Whether ``env.motor`` names firmware limits (a soft end or a speed limit)."""
+    motor = env_cfg.get("motor") or {}
+    return motor.get("soft_end_deg") is not None or motor.get("speed_limit_radps") is not None
+
+
+def without_firmware(env_cfg: Any) -> DictConfig:
+    """A copy of ``env_cfg`` with the firmware limits off: the env of a run's falls before
+    ``train.firmware_from_steps``."""
+    bare = OmegaConf.create(OmegaConf.to_container(env_cfg, resolve=True))
+    if "motor" in bare:
+        bare.motor.soft_end_deg = None
+        bare.motor.speed_limit_radps = None
+        bare.motor.speed_limit_band_radps = 0.0
+    return bare
 
 
 def fall_sampler(direction: str, env_cfg: Any) -> FallSampler:
@@ -441,6 +459,10 @@ def validate(cfg: Any) -> None:
             raise ConfigError(f"train.init_from={t.init_from}: no training checkpoint at {found} (give a run "
                               "directory that holds checkpoints/last.pt, or the .pt file itself)")
     positive("train.actor_warmup_steps", t.get("actor_warmup_steps", 0), strict=False)
+    positive("train.firmware_from_steps", t.get("firmware_from_steps", 0), strict=False)
+    if t.get("firmware_from_steps", 0) and not firmware_configured(cfg.env):
+        raise ConfigError(f"train.firmware_from_steps={t.firmware_from_steps} switches on firmware limits, but "
+                          "env.motor has none: set env.motor.soft_end_deg and/or env.motor.speed_limit_radps")
     if t.validation_hz is not None:
         positive("train.validation_hz", t.validation_hz)
     if cfg.task.name == "evaluate" and cfg.controller.name == "policy" and not cfg.checkpoint:

@@ -390,3 +390,20 @@ def test_firmware_limits_leave_a_command_inside_them_alone():
 def test_firmware_limits_that_cannot_hold_are_rejected(motor, match):
     with pytest.raises(ValueError, match=match):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, motor=MotorConfig(**motor))
+
+
+def test_firmware_switched_off_is_the_bare_motors_and_switched_on_the_limits():
+    """``FallEnv.set_firmware`` (``train.firmware_from_steps``): off, a fall under full torque moves
+    exactly as with no limits configured; switched back on, the driven joints keep the speed limit."""
+    firmware = MotorConfig(speed_limit_radps=5.0, speed_limit_band_radps=1.0, soft_end_deg=8.0)
+
+    def env(motor):
+        return FallEnv(FixedFalls(test_cases("forward")[:1]), 1, control_hz=1000.0, substeps=1, seed=0, motor=motor)
+
+    bare = _rollout(env(MotorConfig()), torch.ones(1, 8), 150, "actuator_pos")
+    off = env(firmware)
+    off.set_firmware(False)
+    np.testing.assert_array_equal(_rollout(off, torch.ones(1, 8), 150, "actuator_pos"), bare)
+    off.set_firmware(True)
+    assert np.abs(_rollout(off, torch.ones(1, 8), 150, "actuator_vel")[:, ANKLE]).max() < 5.5  # measured 5.09
+    assert np.abs(_rollout(env(MotorConfig()), torch.ones(1, 8), 150, "actuator_vel")[:, ANKLE]).max() > 7.0  # 7.31

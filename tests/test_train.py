@@ -250,6 +250,34 @@ def test_validations_while_the_warmup_holds_the_actor_are_in_the_curve_and_never
     assert curve["selected"]["env_steps"] >= 150
 
 
+def test_a_run_learns_on_the_bare_motors_until_the_firmware_switch_and_ships_a_checkpoint_after_it(make_cfg, tmp_path,
+                                                                                                   keep_built, monkeypatch):
+    """train.firmware_from_steps: the training falls run without env.motor's limits until the switch,
+    with them after; validations before it score another env and are never selected."""
+    from safefall.simulation.env import FallEnv
+    built, limits_on = keep_built("make_environment"), []
+    switch = FallEnv.set_firmware
+    monkeypatch.setattr(FallEnv, "set_firmware", lambda self, on: (limits_on.append(on), switch(self, on)))
+    cfg = make_cfg(*small(tmp_path, "train.steps=300", "train.validate_every_steps=50", "train.firmware_from_steps=150",
+                          "env.motor.speed_limit_radps=6", "env.motor.soft_end_deg=8"))
+    run = tmp_path / "run"
+    run.mkdir()
+    train(cfg, run)
+    assert limits_on[0] is False and limits_on[-1] is True and limits_on.count(False) >= 10
+    assert built["make_environment"].base_env.limits is not None
+    curve = json.loads((run / "curve.json").read_text())
+    before = [row for row in curve["curve"] if row["env_steps"] < 150]
+    assert before and not any(row["best"] for row in before)
+    assert curve["selected"]["env_steps"] >= 150
+
+
+def test_a_firmware_switch_without_firmware_limits_is_refused(make_cfg):
+    with pytest.raises(ConfigError, match=r"train\.firmware_from_steps=.*env\.motor has none"):
+        validate(make_cfg("train.firmware_from_steps=1000"))
+    with pytest.raises(ConfigError, match=r"train\.firmware_from_steps"):
+        validate(make_cfg("train.firmware_from_steps=-1", "env.motor.speed_limit_radps=6"))
+
+
 def test_starting_from_a_folder_without_a_policy_or_from_two_sources_is_refused(make_cfg, tmp_path):
     with pytest.raises(ConfigError, match=r"train\.init_actor_from=.*no policy\.pt"):
         validate(make_cfg(f"train.init_actor_from={tmp_path}"))

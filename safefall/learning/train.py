@@ -30,7 +30,7 @@ from safefall import checkpoint as ckpt, provenance
 from safefall.checkpoint import write_json_atomic
 from safefall.learning.agent import (UPDATE_ORDERS, ActorWarmup, LearningRateDecay, PolicyAverage, loss_phases,
                                     make_loss_module, make_optimizer, make_sac_agent)
-from safefall.config import fall_sampler
+from safefall.config import fall_sampler, without_firmware
 from safefall.reporting.evaluate import evaluate, format_table, policy_controller
 from safefall.reporting.plots import learning_curve_figure, save as save_figure
 from safefall.reporting.validation import Score, Validator
@@ -149,8 +149,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
+    firmware_from = int(cfg.train.get("firmware_from_steps", 0))  # the firmware limits' switch (0 = always on)
     if fall:
         falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
+        env.base_env.set_firmware(state["frames"] >= firmware_from)
     # Endless: the loop below is the one place that stops (train.steps or the time limit, at the first
     # episode boundary past it when the writer holds whole episodes back for Eq. 4.1).
     collector = make_collector(env, actor, steps_per_batch=int(cfg.train.steps_per_batch), total_frames=-1,
@@ -173,6 +175,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         state["frames"] += frames
         if fall:
             falls.set_progress(state["frames"])  # the next resets' fall strength (env.falls.strength_curriculum_*)
+            env.base_env.set_firmware(state["frames"] >= firmware_from)  # train.firmware_from_steps
         _episode_stats(data, fall, window, state)
         buffer.extend(data.reshape(-1).select(*keep).to("cpu"))
         if state["frames"] >= cfg.train.init_random_steps and len(buffer) >= cfg.agent.batch_size:
@@ -203,6 +206,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                 metrics["train/lr_factor"] = lr_decay.factor(state["frames"])
             if fall and falls.curriculum_steps > 0:
                 metrics["train/fall_strength_share"] = falls.strength_share
+            if firmware_from > 0:
+                metrics["train/firmware_on"] = float(state["frames"] >= firmware_from)
             logger.log(metrics, step=state["frames"])
             progress.write(_one_line(metrics, state))
             sums, n_logged, last_log = {}, 0, state["frames"]
@@ -211,6 +216,9 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                                                       or done):
             state["elapsed_s"] = time.perf_counter() - t_start
             held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
+            bare = state["frames"] < firmware_from  # scored on the bare motors, not the env it ships in: never selected
+            validator.env_cfg = without_firmware(cfg.env) if bare else cfg.env
+            held = held or bare
             row = _validate(validator, average.module, device, state, window, cfg, selectable=not held)
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "

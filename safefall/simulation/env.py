@@ -231,7 +231,8 @@ class FallEnv(EnvBase):
                              delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
                              rng=self.rng)
         limits = FirmwareLimits(n, h.actuated_ranges, h.gear, motor)
-        self.limits = limits if limits.active and actuation == "motors" else None
+        self._firmware = limits if limits.active and actuation == "motors" else None
+        self.limits = self._firmware  # None while set_firmware(False) has them off
         self._dof_damping = base.dof_damping[h.actuated_dof].copy()  # the joints' own damping, under an implicit brake
         setpoint = setpoint or SetpointConfig()
         self.servo = (Servo(n, h.actuated_ranges, h.gear, setpoint, self.timestep)
@@ -289,6 +290,19 @@ class FallEnv(EnvBase):
         self.motors.rng = self.rng
 
     # ---- public methods ----------------------------------------------------------------------
+    def set_firmware(self, on: bool) -> None:
+        """Switch ``env.motor``'s firmware limits on or off from the next physics step on
+        (``train.firmware_from_steps``: a run that learns on the bare motors first, then under the
+        limits it ships with). Without limits configured it does nothing."""
+        if self._firmware is None or on == (self.limits is not None):
+            return
+        self.limits = self._firmware if on else None
+        if not on and self._firmware.implicit:  # the implicit brake's damping and bias are written every step
+            h = self.humanoid
+            for m, d in zip(self.models, self.datas):
+                m.dof_damping[h.actuated_dof] = self._dof_damping
+                d.qfrc_applied[h.actuated_dof] = 0.0
+
     def set_total_mass(self, mass_kg: Sequence[float] | np.ndarray, envs: Sequence[int] | np.ndarray) -> None:
         """Scale every body's mass and inertia of the given falls to a total mass (mj_setTotalmass).
 
@@ -369,8 +383,8 @@ class FallEnv(EnvBase):
         self._q0_actuated[i] = d.qpos[h.actuated_qpos]
         if self.servo is not None:
             self.servo.reset(i, self._q0_actuated[i])
-        if self.limits is not None:
-            self.limits.reset(i, self._q0_actuated[i])
+        if self._firmware is not None:  # also while off: set_firmware(True) may come mid-fall
+            self._firmware.reset(i, self._q0_actuated[i])
         mujoco.mj_forward(m, d)
         self._step_count[i] = 0
         self._p_prev[i] = h.weighted_com_height(d)
