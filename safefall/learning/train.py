@@ -218,13 +218,13 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
             bare = state["frames"] < firmware_from  # scored on the bare motors, not the env it ships in: never selected
             validator.env_cfg = without_firmware(cfg.env) if bare else cfg.env
-            held = held or bare
-            row = _validate(validator, average.module, device, state, window, cfg, selectable=not held)
+            row = _validate(validator, average.module, device, state, window, cfg, selectable=not (held or bare))
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
                            f"{' (best so far)' if row['best'] else ''}"
-                           f"{' (actor held: not selectable)' if held else ''}")
+                           f"{' (actor held: not selectable)' if held else ''}"
+                           f"{' (bare motors, before train.firmware_from_steps: not selectable)' if bare else ''}")
             last_val = state["frames"]
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
