@@ -3,7 +3,7 @@
 # controller, under firmware limits (none in the thesis; docs/experiments.md, "Forward: the 6 rad/s
 # firmware fine-tune on three seeds", and its part "With a 2 rad/s band"). Seed 1 is controllers/forward (selected 0.062 of the
 # validation falls at 120,000 steps, 0.092 of the unseen ones, E4 3.0, E5 2.56); seed 0 selected
-# 0.066 (0.070 unseen, E5 2.0). Without the band (speed_limit_band_radps 0), three seeds: 0.066-0.074
+# 0.066 (0.070 unseen, E5 2.0), seed 2 0.055 (0.059 unseen, E4 2.33, E5 2.0, a waist case). Without the band (speed_limit_band_radps 0), three seeds: 0.066-0.074
 # selected, E5 2.0 in every case.
 defaults:
   - fast_forward
