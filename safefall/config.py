@@ -270,20 +270,12 @@ def as_dataclass(cls: type, node: Any) -> Any:
     return cls(**{k: v for k, v in data.items() if k in names})
 
 
-def firmware_configured(env_cfg: Any) -> bool:
-    """Whether ``env.motor`` names firmware limits (a soft end or a speed limit)."""
-    motor = env_cfg.get("motor") or {}
-    return motor.get("soft_end_deg") is not None or motor.get("speed_limit_radps") is not None
-
-
 def without_firmware(env_cfg: Any) -> DictConfig:
-    """A copy of ``env_cfg`` with the firmware limits off: the env of a run's falls before
-    ``train.firmware_from_steps``."""
+    """A copy of ``env_cfg`` with the firmware limits off (``MotorConfig.FIRMWARE_OFF``): the env of
+    a run's falls before ``train.firmware_from_steps``."""
     bare = OmegaConf.create(OmegaConf.to_container(env_cfg, resolve=True))
     if "motor" in bare:
-        bare.motor.soft_end_deg = None
-        bare.motor.speed_limit_radps = None
-        bare.motor.speed_limit_band_radps = 0.0
+        bare.motor.update(MotorConfig.FIRMWARE_OFF)
     return bare
 
 
@@ -460,7 +452,7 @@ def validate(cfg: Any) -> None:
                               "directory that holds checkpoints/last.pt, or the .pt file itself)")
     positive("train.actor_warmup_steps", t.get("actor_warmup_steps", 0), strict=False)
     positive("train.firmware_from_steps", t.get("firmware_from_steps", 0), strict=False)
-    if t.get("firmware_from_steps", 0) and not firmware_configured(cfg.env):
+    if t.get("firmware_from_steps", 0) and not as_dataclass(MotorConfig, cfg.env.get("motor", {})).has_firmware:
         raise ConfigError(f"train.firmware_from_steps={t.firmware_from_steps} switches on firmware limits, but "
                           "env.motor has none: set env.motor.soft_end_deg and/or env.motor.speed_limit_radps")
     if t.validation_hz is not None:

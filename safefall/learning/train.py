@@ -150,6 +150,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
     firmware_from = int(cfg.train.get("firmware_from_steps", 0))  # the firmware limits' switch (0 = always on)
+    bare_env = without_firmware(cfg.env) if firmware_from > 0 else None  # what validations before it run on
     if fall:
         falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
         env.base_env.set_firmware(state["frames"] >= firmware_from)
@@ -217,7 +218,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             state["elapsed_s"] = time.perf_counter() - t_start
             held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
             bare = state["frames"] < firmware_from  # scored on the bare motors, not the env it ships in: never selected
-            validator.env_cfg = without_firmware(cfg.env) if bare else cfg.env
+            validator.env_cfg = bare_env if bare else cfg.env
             row = _validate(validator, average.module, device, state, window, cfg, selectable=not (held or bare))
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "

@@ -46,7 +46,7 @@ speed settling at ``stiffness / damping`` = 10 rad/s per rad of error.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import ClassVar, Optional
 
 import numpy as np
 
@@ -63,6 +63,14 @@ class MotorConfig:
     limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30-100 made the feet swing at 8-12 rad/s at a 3 rad/s limit: docs/model.md)
     speed_limit_band_radps: float = 0.0  # not in the thesis: the drive with the motion fades linearly to zero over this band below speed_limit_radps, as the envelope fades at the no-load speed; 0 = cut at the limit, which chatters (one 1 ms step of drive spins a light foot 1 rad/s past it)
     implicit_brake: bool = False  # not in the thesis: brake past the speed limit as joint damping, which MuJoCo's Euler integrator treats implicitly (stable at any damping), capped at the motor's peak torque; off = a torque from the step's starting speed, which makes the light feet oscillate above about 10 Nms/rad at 5 ms
+
+    #: the values that switch the firmware limits off (train.firmware_from_steps trains on them first)
+    FIRMWARE_OFF: ClassVar[dict] = {"speed_limit_radps": None, "soft_end_deg": None, "speed_limit_band_radps": 0.0}
+
+    @property
+    def has_firmware(self) -> bool:
+        """Whether any firmware limit is on (a speed limit or soft end stops)."""
+        return self.speed_limit_radps is not None or self.soft_end_deg is not None
 
 
 @dataclass
@@ -192,6 +200,7 @@ class FirmwareLimits:
         if cfg.limit_stiffness_nm_per_rad < 0 or cfg.limit_damping_nms_per_rad < 0:
             raise ValueError(f"env.motor.limit_stiffness_nm_per_rad and limit_damping_nms_per_rad must be >= 0, got "
                              f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
+        self.active = cfg.has_firmware
         self.speed = None if cfg.speed_limit_radps is None else float(cfg.speed_limit_radps)
         self.end = None if cfg.soft_end_deg is None else float(np.radians(cfg.soft_end_deg))
         self.ranges = ranges
@@ -203,10 +212,6 @@ class FirmwareLimits:
         self.gear = gear
         self.damping = np.zeros((num_envs, len(gear)))  # implicit brake: joint damping (Nms/rad) this physics step
         self.bias = np.zeros((num_envs, len(gear)))  # and the torque (Nm) that makes it brake the excess only
-
-    @property
-    def active(self) -> bool:
-        return self.speed is not None or self.end is not None
 
     def reset(self, env: int, q0: np.ndarray) -> None:
         """A new fall from joint angles ``q0``: each soft end, narrowed for a joint that starts near it."""
