@@ -213,3 +213,23 @@ def test_trunk_rotation_cost_charges_the_torso_spin_only_once_a_knee_is_down():
             charged.append(knee)
             td = step_mdp(td)
         assert any(charged) == lands and not charged[0], direction
+
+
+def test_joint_speed_cost_above_a_speed_charges_only_each_joints_peak_excess():
+    """Known answer: with v_js = 7 rad/s a joint at 10 rad/s costs c_js x 3^2, one at 6 nothing. In a
+    freed fall the env charges each joint's peak over the control step's physics steps, so the cost
+    is at least the excess of the speeds observed at the step's end, and it charges something."""
+    w = R.RewardWeights(joint_speed=0.01, joint_speed_above_radps=7.0)
+    np.testing.assert_allclose(R.joint_speed_cost(np.array([[10.0, -6.0] + [0.0] * 6]), w), [-0.09])
+    w = R.RewardWeights(joint_speed=0.01, joint_speed_above_radps=2.0)
+    env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, reward_weights=w)
+    td = env.reset()
+    costs = []
+    for _ in range(env.max_steps // 2):
+        td = env.step(td.set("action", torch.zeros(1, 8)))
+        nxt = td["next"]
+        at_end = float(R.joint_speed_cost(nxt["actuator_vel"].double().numpy(), w)[0])
+        costs.append(nxt["reward_terms", "joint_speed"].item())
+        assert costs[-1] <= at_end + 1e-6
+        td = step_mdp(td)
+    assert min(costs) < 0 and max(costs) == 0.0  # charged while a joint passes 2 rad/s, not before

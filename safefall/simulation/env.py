@@ -212,6 +212,7 @@ class FallEnv(EnvBase):
         self.lock_halfwidth_deg = float(lock_halfwidth_deg)
         self.pelvis_height_m = pelvis_height_m
         self.weights = reward_weights or R.RewardWeights()
+        self._track_peak_qd = self.weights.joint_speed > 0 and self.weights.joint_speed_above_radps > 0
         self.physics = physics or PhysicsConfig()
         self.timestep = self.control_dt / self.substeps
         base = load_model(self.physics, self.timestep)
@@ -250,6 +251,7 @@ class FallEnv(EnvBase):
         self._head_hit_prev = np.zeros(n, dtype=bool)
         self._left_start = np.zeros((n, len(ACTUATED_JOINTS), 2), dtype=bool)  # for the range-end term
         self._action_prev = np.zeros((n, len(ACTUATED_JOINTS)))  # for the action-rate term: the last command
+        self._peak_qd = np.zeros((n, len(ACTUATED_JOINTS)))  # for the joint-speed term's excess: this step's peak |speed|
         self._q0_actuated = np.zeros((n, len(ACTUATED_JOINTS)))
         self._fallen = np.zeros(n, dtype=bool)  # rest_hold: the torso has moved faster than fallen_speed_mps
         self._resting = np.zeros(n, dtype=bool)  # rest_hold: holding _q_rest, actions ignored
@@ -436,6 +438,7 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
+        self._peak_qd[i] = 0.0
         if self.servo is not None:  # set-points: one target per control step; Eq. 4.7 charges the servo's mean command
             goal = self.servo.targets(action, i)
             self._activation[i] = 0.0
@@ -471,6 +474,8 @@ class FallEnv(EnvBase):
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
+            if self._track_peak_qd:  # the joint-speed term's excess reads the step's peak, not its end
+                np.maximum(self._peak_qd[i], np.abs(d.qvel[h.actuated_dof]), out=self._peak_qd[i])
             if self.record_head:
                 self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
         if self.rest_hold and not self._resting[i] and not self._locked_fall[i]:  # decided once per control step, on the sensor the policy reads
@@ -589,7 +594,8 @@ class FallEnv(EnvBase):
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
-            "joint_speed": R.joint_speed_cost(buf[:, lay["actuator_vel"]], w) if step else zero,
+            "joint_speed": (R.joint_speed_cost(self._peak_qd if self._track_peak_qd else buf[:, lay["actuator_vel"]], w)
+                            if step else zero),
             "action_rate": action_rate,
             "trunk_rotation": trunk_rotation,
         }

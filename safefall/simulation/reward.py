@@ -16,7 +16,7 @@ future term, so Eq. 4.1 spreads it over the steps that led to it. A seventh, ran
 per step that a joint spends at a range end it moved into: an exoskeleton's hard stops are not
 meant to be driven into, and the rubric's E5 counts time near them. An eighth, joint speed
 (``joint_speed``), is not in the thesis and is off by default: an immediate cost on the actuated
-joints' squared speeds. The shipped backward controller swings its ankles back and forth over most
+joints' squared speeds, or, with ``joint_speed_above_radps``, on their squared excess over that speed. The shipped backward controller swings its ankles back and forth over most
 of their +-50 deg at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it),
 often into the end stop, and holds its hips pressed at theirs: that is most of what E4 reads as
 jitter (``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual. A ninth,
@@ -63,6 +63,7 @@ class RewardWeights:
     range_end: float = 0.0  # c_re, cost per actuated joint per step at a range end it moved into (not in the thesis; 0 = off)
     range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
     joint_speed: float = 0.0  # c_js, cost per (rad/s)^2 of each actuated joint's speed per step (not in the thesis; 0 = off)
+    joint_speed_above_radps: float = 0.0  # v_js: c_js charges only the speed above this, each joint's peak over the control step's physics steps (0 = all of it, at the step's end)
     action_rate: float = 0.0  # c_ar, cost per squared change of each motor command (in [-1, 1]) between control steps (not in the thesis; 0 = off)
     trunk_rotation: float = 0.0  # c_tr, cost per (rad/s)^2 of the torso's angular speed per step once a knee has touched the floor (not in the thesis; 0 = off)
 
@@ -121,10 +122,15 @@ def range_end_cost(at: np.ndarray, left_start: np.ndarray, w: RewardWeights) -> 
 
 
 def joint_speed_cost(qd: np.ndarray, w: RewardWeights) -> np.ndarray:
-    """Not in the thesis: R = -c_js sum_j qd_j^2 over the actuated joints' speeds (rad/s), per
-    control step: at c_js = 1e-4 one joint at the motors' 10 rad/s no-load speed costs 0.01 a
-    step, as much as Eq. 4.7 charges for two motors at full command. Off (c_js = 0) by default."""
-    return -w.joint_speed * np.sum(qd * qd, axis=-1)
+    """Not in the thesis: R = -c_js sum_j max(|qd_j| - v_js, 0)^2 over the actuated joints' speeds
+    (rad/s), per control step. With v_js = 0 (``joint_speed_above_radps``, the default) it charges
+    all motion: at c_js = 1e-4 one joint at the motors' 10 rad/s no-load speed costs 0.01 a step,
+    as much as Eq. 4.7 charges for two motors at full command. With v_js > 0 it charges only the
+    excess, the part E5 reads as not gradual (7 rad/s, ``safefall.reporting.rubric``), so a fall
+    may move at any speed below it; the env then passes each joint's peak over the control step's
+    physics steps, since an impact spins a knee past 7 rad/s for 10-30 ms. Off (c_js = 0) by default."""
+    excess = np.maximum(np.abs(qd) - w.joint_speed_above_radps, 0.0)
+    return -w.joint_speed * np.sum(excess * excess, axis=-1)
 
 
 def action_rate_cost(action: np.ndarray, action_prev: np.ndarray, w: RewardWeights) -> np.ndarray:
