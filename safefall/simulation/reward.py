@@ -16,10 +16,11 @@ future term, so Eq. 4.1 spreads it over the steps that led to it. A seventh, ran
 per step that a joint spends at a range end it moved into: an exoskeleton's hard stops are not
 meant to be driven into, and the rubric's E5 counts time near them. An eighth, joint speed
 (``joint_speed``), is not in the thesis and is off by default: an immediate cost on the actuated
-joints' squared speeds, or, with ``joint_speed_above_radps``, on their squared excess over that speed. The shipped backward controller swings its ankles back and forth over most
-of their +-50 deg at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it),
-often into the end stop, and holds its hips pressed at theirs: that is most of what E4 reads as
-jitter (``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual. A ninth,
+joints' squared speeds, or (``joint_speed_above_radps``) on their squared excess over a speed.
+The shipped backward controller swings its ankles back and forth over most of their +-50 deg
+at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it), often into the
+end stop, and holds its hips pressed at theirs: that is most of what E4 reads as jitter
+(``e4_shaking_s_by_joint``), and E5 reads speeds above 7 rad/s as not gradual. A ninth,
 action rate (``action_rate``), is not in the thesis and is off by default: an immediate cost on
 how much each motor command changes from one control step to the next, the usual smoothness cost
 of learned legged controllers and one of issue 17's candidates. It charges the command the motors
