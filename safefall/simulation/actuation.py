@@ -200,7 +200,6 @@ class FirmwareLimits:
         if cfg.limit_stiffness_nm_per_rad < 0 or cfg.limit_damping_nms_per_rad < 0:
             raise ValueError(f"env.motor.limit_stiffness_nm_per_rad and limit_damping_nms_per_rad must be >= 0, got "
                              f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
-        self.active = cfg.has_firmware
         self.speed = None if cfg.speed_limit_radps is None else float(cfg.speed_limit_radps)
         self.end = None if cfg.soft_end_deg is None else float(np.radians(cfg.soft_end_deg))
         self.ranges = ranges

@@ -231,8 +231,8 @@ class FallEnv(EnvBase):
                              no_load_speed=float(motor.no_load_speed_radps),
                              delay_steps=delay_steps(actuation_delay_ms, self.timestep), noise_std=output_noise,
                              rng=self.rng)
-        limits = FirmwareLimits(n, h.actuated_ranges, h.gear, motor)
-        self._firmware = limits if limits.active and actuation == "motors" else None
+        limits = FirmwareLimits(n, h.actuated_ranges, h.gear, motor)  # built anyway: it checks env.motor's values
+        self._firmware = limits if motor.has_firmware and actuation == "motors" else None
         self.limits = self._firmware  # None while set_firmware(False) has them off
         self._dof_damping = base.dof_damping[h.actuated_dof].copy()  # the joints' own damping, under an implicit brake
         setpoint = setpoint or SetpointConfig()
@@ -438,7 +438,8 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
-        self._peak_qd[i] = 0.0
+        if self._track_peak_qd:
+            self._peak_qd[i] = 0.0
         if self.servo is not None:  # set-points: one target per control step; Eq. 4.7 charges the servo's mean command
             goal = self.servo.targets(action, i)
             self._activation[i] = 0.0
