@@ -506,7 +506,12 @@ def validate(cfg: Any) -> None:
     positive("env.probe_envs", e.probe_envs)
     positive("env.contact_force_threshold_n", e.contact_force_threshold_n, strict=False)
     for f in fields(RewardWeights):  # weights and c_h: their signs live in reward.py
-        positive(f"env.reward.{f.name}", getattr(e.reward, f.name), strict=False)
+        if f.type not in (bool, "bool"):
+            positive(f"env.reward.{f.name}", getattr(e.reward, f.name), strict=False)
+    if e.reward.get("joint_speed_with_firmware", False) and not as_dataclass(MotorConfig, e.get("motor", {})).has_firmware:
+        raise ConfigError("env.reward.joint_speed_with_firmware=true charges the joint-speed cost only while firmware "
+                          "limits are on, but env.motor has none, so it would never charge: set "
+                          "env.motor.soft_end_deg and/or env.motor.speed_limit_radps, or leave it false")
     positive("env.physics.solver_iterations", e.physics.solver_iterations)
     positive("env.physics.cocontraction_stiffness", e.physics.cocontraction_stiffness, strict=False)
     positive("env.physics.cocontraction_damping", e.physics.cocontraction_damping, strict=False)

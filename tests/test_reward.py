@@ -233,3 +233,26 @@ def test_joint_speed_cost_above_a_speed_charges_only_each_joints_peak_excess():
         assert costs[-1] <= at_end + 1e-6
         td = step_mdp(td)
     assert min(costs) < 0 and max(costs) == 0.0  # charged while a joint passes 2 rad/s, not before
+
+
+def test_joint_speed_cost_with_firmware_charges_only_while_the_limits_are_on():
+    """``joint_speed_with_firmware``: a run switched to the firmware limits partway
+    (``train.firmware_from_steps``) pays the joint-speed cost only after the switch. Bare motors,
+    the term reads 0 in a fall where joints pass the speed; switched on, the same fall is charged."""
+    from safefall.simulation.actuation import MotorConfig
+
+    w = R.RewardWeights(joint_speed=0.01, joint_speed_above_radps=2.0, joint_speed_with_firmware=True)
+    env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, reward_weights=w,
+                  motor=MotorConfig(speed_limit_radps=6.0, speed_limit_band_radps=2.0))
+
+    def costs(firmware: bool) -> list[float]:
+        env.set_firmware(firmware)
+        td, out = env.reset(), []
+        for _ in range(env.max_steps // 2):
+            td = env.step(td.set("action", torch.zeros(1, 8)))
+            out.append(td["next", "reward_terms", "joint_speed"].item())
+            td = step_mdp(td)
+        return out
+
+    assert max(map(abs, costs(False))) == 0.0
+    assert min(costs(True)) < 0

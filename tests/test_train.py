@@ -809,3 +809,10 @@ def test_atomic_writes_get_the_permissions_of_an_ordinary_file(tmp_path):
     finally:
         os.umask(umask)
     assert mode == 0o644  # not mkstemp's 0600
+
+
+def test_a_joint_speed_cost_with_firmware_but_no_firmware_limits_is_refused(make_cfg):
+    with pytest.raises(ConfigError, match=r"env\.reward\.joint_speed_with_firmware.*env\.motor has none"):
+        validate(make_cfg("env.reward.joint_speed=0.001", "env.reward.joint_speed_with_firmware=true"))
+    validate(make_cfg("env.reward.joint_speed=0.001", "env.reward.joint_speed_with_firmware=true",
+                      "env.motor.speed_limit_radps=6"))

@@ -596,7 +596,7 @@ class FallEnv(EnvBase):
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
             "joint_speed": (R.joint_speed_cost(self._peak_qd if self._track_peak_qd else buf[:, lay["actuator_vel"]], w)
-                            if step else zero),
+                            if step and (self.limits is not None or not w.joint_speed_with_firmware) else zero),
             "action_rate": action_rate,
             "trunk_rotation": trunk_rotation,
         }

@@ -16,7 +16,9 @@ future term, so Eq. 4.1 spreads it over the steps that led to it. A seventh, ran
 per step that a joint spends at a range end it moved into: an exoskeleton's hard stops are not
 meant to be driven into, and the rubric's E5 counts time near them. An eighth, joint speed
 (``joint_speed``), is not in the thesis and is off by default: an immediate cost on the actuated
-joints' squared speeds, or (``joint_speed_above_radps``) on their squared excess over a speed.
+joints' squared speeds, or (``joint_speed_above_radps``) on their squared excess over a speed;
+with ``joint_speed_with_firmware`` only while the motors' firmware limits are on, so that a run
+switched to them partway (``train.firmware_from_steps``) learns the fall first.
 The shipped backward controller swings its ankles back and forth over most of their +-50 deg
 at 9-10 rad/s under 5-30 Nm (a foot is light, so Eq. 4.7 charges little for it), often into the
 end stop, and holds its hips pressed at theirs: that is most of what E4 reads as jitter
@@ -65,6 +67,7 @@ class RewardWeights:
     range_end_margin_deg: float = 1.0  # "at a range end": this close to it (the rubric's e4_end_stop_deg)
     joint_speed: float = 0.0  # c_js, cost per (rad/s)^2 of each actuated joint's speed per step (not in the thesis; 0 = off)
     joint_speed_above_radps: float = 0.0  # v_js: c_js charges only the speed above this, each joint's peak over the control step's physics steps (0 = all of it, at the step's end)
+    joint_speed_with_firmware: bool = False  # c_js charges only while env.motor's firmware limits are on: with train.firmware_from_steps, from the switch on (a run learns the fall on bare motors first, then the limits and this cost together)
     action_rate: float = 0.0  # c_ar, cost per squared change of each motor command (in [-1, 1]) between control steps (not in the thesis; 0 = off)
     trunk_rotation: float = 0.0  # c_tr, cost per (rad/s)^2 of the torso's angular speed per step once a knee has touched the floor (not in the thesis; 0 = off)
 
