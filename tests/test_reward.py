@@ -6,6 +6,7 @@ import torch
 from torchrl.envs.utils import step_mdp
 
 from safefall.simulation import reward as R
+from safefall.simulation.actuation import MotorConfig
 from safefall.simulation.env import FallEnv
 from safefall.simulation.falls import FixedFalls, test_cases
 from safefall.simulation.model import PART_NAMES
@@ -239,8 +240,6 @@ def test_joint_speed_cost_with_firmware_charges_only_while_the_limits_are_on():
     """``joint_speed_with_firmware``: a run switched to the firmware limits partway
     (``train.firmware_from_steps``) pays the joint-speed cost only after the switch. Bare motors,
     the term reads 0 in a fall where joints pass the speed; switched on, the same fall is charged."""
-    from safefall.simulation.actuation import MotorConfig
-
     w = R.RewardWeights(joint_speed=0.01, joint_speed_above_radps=2.0, joint_speed_with_firmware=True)
     env = FallEnv(FixedFalls(test_cases("backward")[:1]), 1, reward_weights=w,
                   motor=MotorConfig(speed_limit_radps=6.0, speed_limit_band_radps=2.0))
