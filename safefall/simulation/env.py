@@ -438,7 +438,8 @@ class FallEnv(EnvBase):
         peak = 0.0
         w = h.impact_weights
         hit = self.impacts.hit[i]
-        if self._track_peak_qd:
+        track_qd = self._track_peak_qd and self._joint_speed_charged()  # not in the bare phase of a switched run
+        if track_qd:
             self._peak_qd[i] = 0.0
         if self.servo is not None:  # set-points: one target per control step; Eq. 4.7 charges the servo's mean command
             goal = self.servo.targets(action, i)
@@ -475,7 +476,7 @@ class FallEnv(EnvBase):
                 total += w[part] * force
                 self.impacts.record(i, part, force, approach.get(part, 0.0), t)
             peak = max(peak, total)
-            if self._track_peak_qd:  # the joint-speed term's excess reads the step's peak, not its end
+            if track_qd:  # the joint-speed term's excess reads the step's peak, not its end
                 np.maximum(self._peak_qd[i], np.abs(d.qvel[h.actuated_dof]), out=self._peak_qd[i])
             if self.record_head:
                 self.impacts.record_head(i, h.head_acceleration_g(d))  # accelerometer of this step (mj_step2)
@@ -567,6 +568,12 @@ class FallEnv(EnvBase):
             p[i] = h.weighted_com_height(d)
         return p
 
+    def _joint_speed_charged(self) -> bool:
+        """Whether the joint-speed term charges now: it is on, and (``joint_speed_with_firmware``) the
+        firmware limits are too."""
+        w = self.weights
+        return w.joint_speed > 0 and (self.limits is not None or not w.joint_speed_with_firmware)
+
     def _write_reward(self, buf: np.ndarray, p: np.ndarray, action: np.ndarray, weighted_force: np.ndarray,
                       step: bool) -> None:
         """The reward terms of section 4.1.3 (Eq. 4.4-4.7) and their Eq. 4.1 halves."""
@@ -596,7 +603,7 @@ class FallEnv(EnvBase):
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
             "range_end": range_end,
             "joint_speed": (R.joint_speed_cost(self._peak_qd if self._track_peak_qd else buf[:, lay["actuator_vel"]], w)
-                            if step and (self.limits is not None or not w.joint_speed_with_firmware) else zero),
+                            if step and self._joint_speed_charged() else zero),
             "action_rate": action_rate,
             "trunk_rotation": trunk_rotation,
         }
