@@ -11,11 +11,13 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Optional
 
+import numpy as np
+
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from safefall.checkpoint import policy_file, training_checkpoint
-from safefall.simulation.actuation import MotorConfig, SetpointConfig
+from safefall.simulation.actuation import FirmwareLimits, MotorConfig, SetpointConfig
 from safefall.learning.agent import ALPHA_SCALES, SAC_VERSIONS, UPDATE_ORDERS
 from safefall.simulation.falls import DIRECTION_CHOICES, DIRECTIONS, MIX_FRACTIONS, FallSampler, FallsConfig
 from safefall.simulation.env import LOCK_HALFWIDTH_DEG
@@ -546,6 +548,12 @@ def validate(cfg: Any) -> None:
         if e.motor.soft_end_deg * 2 >= narrowest:
             raise ConfigError(f"env.motor.soft_end_deg={e.motor.soft_end_deg} leaves no free range: it must be below "
                               f"{narrowest / 2:g} deg, half the narrowest actuated joint's range")
+    if any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values()):  # the firmware's own checks of it (safefall/simulation/actuation.py), at start-up
+        ranges = np.radians(list(joint_ranges_deg(ACTUATED_JOINTS).values()))
+        try:
+            FirmwareLimits(1, ranges, np.ones(len(ACTUATED_JOINTS)), as_dataclass(MotorConfig, e.motor))
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
     positive("env.motor.limit_stiffness_nm_per_rad", e.motor.limit_stiffness_nm_per_rad, strict=False)
     positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
     sp = e.setpoint

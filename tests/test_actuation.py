@@ -371,7 +371,15 @@ def test_firmware_end_stops_hold_a_full_torque_push_short_of_the_range_end():
     """The knee driven at full torque toward its extension end from deep flexion: without firmware
     limits it reaches the end (the test above); with 8 deg soft ends it stops inside them."""
     q, _, (_, high) = _weightless_push(KNEE, -60.0, 1.0, 1e-3, firmware=MotorConfig(soft_end_deg=8.0))
-    assert np.degrees(high - q.max()) > 5.0  # deg short of the end; measured 7.4
+    assert np.degrees(high - q.max()) > 5.0  # deg short of the end; measured 7.0
+
+
+def test_a_joint_kinds_own_soft_end_stops_it_further_from_its_range_end():
+    """``soft_end_deg_by_joint`` (e.g. the knees' full flexion, which body weight pushes through 8
+    deg): the knee's own 20 deg soft end holds the push above further from the end than 8 deg do."""
+    firmware = MotorConfig(soft_end_deg=8.0, soft_end_deg_by_joint={"knee": 20.0})
+    q, _, (_, high) = _weightless_push(KNEE, -60.0, 1.0, 1e-3, firmware=firmware)
+    assert np.degrees(high - q.max()) > 15.0  # deg short of the end; measured 17.9 (8 deg: 7.0)
 
 
 def test_firmware_limits_leave_a_command_inside_them_alone():
@@ -385,6 +393,7 @@ def test_firmware_limits_leave_a_command_inside_them_alone():
 
 @pytest.mark.parametrize("motor,match", [({"speed_limit_radps": 0.0}, "speed_limit_radps"),
                                          ({"soft_end_deg": 16.0}, "soft_end_deg"),
+                                         ({"soft_end_deg": 8.0, "soft_end_deg_by_joint": {"kne": 12.0}}, "valid kinds"),
                                          ({"limit_damping_nms_per_rad": -1.0}, "limit_damping"),
                                          ({"speed_limit_radps": 4.0, "speed_limit_band_radps": 4.0}, "band")])
 def test_firmware_limits_that_cannot_hold_are_rejected(motor, match):

@@ -47,6 +47,8 @@ def test_defaults_are_the_thesis_values(make_cfg):
     ("env.motor.speed_limit_radps=-1", "env.motor.speed_limit_radps"),
     ("env.motor.soft_end_deg=15", "env.motor.soft_end_deg"),
     ("env.motor.speed_limit_band_radps=-1", "env.motor.speed_limit_band_radps"),
+    ("env.motor.soft_end_deg_by_joint.knee=12", "needs env.motor.soft_end_deg"),
+    (("env.motor.soft_end_deg=8", "env.motor.soft_end_deg_by_joint.hip_x=16"), "env.motor.soft_end_deg_by_joint.hip_x"),
     (("env.motor.speed_limit_radps=3", "env.motor.speed_limit_band_radps=3"), "speed_limit_band_radps=3"),
     ("env.motor.limit_damping_nms_per_rad=-1", "env.motor.limit_damping_nms_per_rad"),
     ("env.setpoint.margin_deg=15", "env.setpoint.margin_deg"),

@@ -45,10 +45,15 @@ speed settling at ``stiffness / damping`` = 10 rad/s per rad of error.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, Optional
 
 import numpy as np
+
+from safefall.simulation.model import ACTUATED_JOINTS
+
+#: the kinds of actuated joint (a name in ACTUATED_JOINTS is its kind and its side): soft_end_deg_by_joint's keys
+JOINT_KINDS: tuple[str, ...] = ("hip_x", "hip_y", "knee", "ankle_y")
 
 
 @dataclass
@@ -59,13 +64,15 @@ class MotorConfig:
     no_load_speed_radps: float = 10.0  # joint speed at which a motor's torque reaches zero (see safefall/simulation/actuation.py)
     speed_limit_radps: Optional[float] = None  # not in the thesis: firmware speed limit; past it a motor does not drive its joint and brakes the excess (limit_damping); null = off
     soft_end_deg: Optional[float] = None  # not in the thesis: firmware end stops this far inside each range end; there a motor does not drive toward the end and pushes back (limit_stiffness, limit_damping); null = off
+    soft_end_deg_by_joint: dict[str, Optional[float]] = field(default_factory=lambda: dict.fromkeys(JOINT_KINDS))  # not in the thesis: a joint kind's own soft end stops (both legs) in place of soft_end_deg, e.g. env.motor.soft_end_deg_by_joint.knee=12; needs soft_end_deg; null = soft_end_deg
     limit_stiffness_nm_per_rad: float = 1000.0  # firmware end stop: torque per rad inside it
     limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30-100 made the feet swing at 8-12 rad/s at a 3 rad/s limit: docs/model.md)
     speed_limit_band_radps: float = 0.0  # not in the thesis: the drive with the motion fades linearly to zero over this band below speed_limit_radps, as the envelope fades at the no-load speed; 0 = cut at the limit, which chatters (one 1 ms step of drive spins a light foot 1 rad/s past it)
     implicit_brake: bool = False  # not in the thesis: brake past the speed limit as joint damping, which MuJoCo's Euler integrator treats implicitly (stable at any damping), capped at the motor's peak torque; off = a torque from the step's starting speed, which makes the light feet oscillate above about 10 Nms/rad at 5 ms
 
     #: the values that switch the firmware limits off (train.firmware_from_steps trains on them first)
-    FIRMWARE_OFF: ClassVar[dict] = {"speed_limit_radps": None, "soft_end_deg": None, "speed_limit_band_radps": 0.0}
+    FIRMWARE_OFF: ClassVar[dict] = {"speed_limit_radps": None, "soft_end_deg": None, "speed_limit_band_radps": 0.0,
+                                    "soft_end_deg_by_joint": dict.fromkeys(JOINT_KINDS)}
 
     @property
     def has_firmware(self) -> bool:
@@ -190,9 +197,22 @@ class FirmwareLimits:
         if cfg.speed_limit_radps is not None and cfg.speed_limit_radps <= 0:
             raise ValueError(f"env.motor.speed_limit_radps must be positive or null (off), got {cfg.speed_limit_radps}")
         width = ranges[:, 1] - ranges[:, 0]
-        if cfg.soft_end_deg is not None and not 0 < np.radians(cfg.soft_end_deg) < width.min() / 2:
-            raise ValueError(f"env.motor.soft_end_deg must be positive and below {np.degrees(width.min()) / 2:g} deg "
-                             f"(half the narrowest range), or null (off), got {cfg.soft_end_deg}")
+        by_joint = {kind: deg for kind, deg in (cfg.soft_end_deg_by_joint or {}).items() if deg is not None}
+        unknown = sorted(set(by_joint) - set(JOINT_KINDS))
+        if unknown:
+            raise ValueError(f"env.motor.soft_end_deg_by_joint: unknown joint kind(s) {unknown}; valid kinds: "
+                             f"{list(JOINT_KINDS)}")
+        if by_joint and cfg.soft_end_deg is None:
+            raise ValueError("env.motor.soft_end_deg_by_joint needs env.motor.soft_end_deg (the other joints' soft "
+                             f"ends) set; got soft_end_deg null and soft_end_deg_by_joint {by_joint}")
+        kinds = [name.rsplit("_", 1)[0] for name in ACTUATED_JOINTS]
+        for kind in ("all", *by_joint):
+            deg = cfg.soft_end_deg if kind == "all" else by_joint[kind]
+            narrowest = width.min() if kind == "all" else min(w for w, k in zip(width, kinds) if k == kind)
+            key = "soft_end_deg" if kind == "all" else f"soft_end_deg_by_joint.{kind}"
+            if deg is not None and not 0 < np.radians(deg) < narrowest / 2:
+                raise ValueError(f"env.motor.{key} must be positive and below {np.degrees(narrowest) / 2:g} deg "
+                                 f"(half the narrowest range it applies to), or null (off), got {deg}")
         if cfg.speed_limit_band_radps < 0 or (cfg.speed_limit_radps is not None
                                               and cfg.speed_limit_band_radps >= cfg.speed_limit_radps):
             raise ValueError(f"env.motor.speed_limit_band_radps must be >= 0 and below speed_limit_radps "
@@ -201,7 +221,8 @@ class FirmwareLimits:
             raise ValueError(f"env.motor.limit_stiffness_nm_per_rad and limit_damping_nms_per_rad must be >= 0, got "
                              f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
         self.speed = None if cfg.speed_limit_radps is None else float(cfg.speed_limit_radps)
-        self.end = None if cfg.soft_end_deg is None else float(np.radians(cfg.soft_end_deg))
+        self.end = None if cfg.soft_end_deg is None else np.radians(  # per actuated joint (rad)
+            [float(by_joint.get(kind, cfg.soft_end_deg)) for kind in kinds])
         self.ranges = ranges
         self.k = cfg.limit_stiffness_nm_per_rad / gear  # fraction of peak torque per rad
         self.d = cfg.limit_damping_nms_per_rad / gear
