@@ -176,6 +176,7 @@ class FirmwareLimits:
       from its end is not pushed) the command toward the end is cut to zero and a spring-damper
       (``limit_stiffness`` per rad of depth, ``limit_damping`` per rad/s toward the end) pushes
       back. A joint that starts at an end (the knee at -2 deg) is pushed there only past the end.
+      ``soft_end_deg_by_joint`` gives one kind of joint (``JOINT_KINDS``) its own depth instead.
     * past ``speed_limit_radps`` the command with the motion is cut to zero and ``limit_damping``
       per rad/s of excess brakes it; gravity and impacts can still spin a joint past the limit.
       With ``speed_limit_band_radps`` the command with the motion fades linearly to zero over that
