@@ -52,8 +52,9 @@ import numpy as np
 
 from safefall.simulation.model import ACTUATED_JOINTS
 
-#: the kinds of actuated joint (a name in ACTUATED_JOINTS is its kind and its side): soft_end_deg_by_joint's keys
-JOINT_KINDS: tuple[str, ...] = ("hip_x", "hip_y", "knee", "ankle_y")
+#: each actuated joint's kind (a name in ACTUATED_JOINTS is its kind and its side), and the kinds: soft_end_deg_by_joint's keys
+JOINT_KIND: tuple[str, ...] = tuple(name.rsplit("_", 1)[0] for name in ACTUATED_JOINTS)
+JOINT_KINDS: tuple[str, ...] = tuple(dict.fromkeys(JOINT_KIND))
 
 
 @dataclass
@@ -206,11 +207,10 @@ class FirmwareLimits:
         if by_joint and cfg.soft_end_deg is None:
             raise ValueError("env.motor.soft_end_deg_by_joint needs env.motor.soft_end_deg (the other joints' soft "
                              f"ends) set; got soft_end_deg null and soft_end_deg_by_joint {by_joint}")
-        kinds = [name.rsplit("_", 1)[0] for name in ACTUATED_JOINTS]
-        for kind in ("all", *by_joint):
-            deg = cfg.soft_end_deg if kind == "all" else by_joint[kind]
-            narrowest = width.min() if kind == "all" else min(w for w, k in zip(width, kinds) if k == kind)
-            key = "soft_end_deg" if kind == "all" else f"soft_end_deg_by_joint.{kind}"
+        checks = [("soft_end_deg", cfg.soft_end_deg, width.min())] + [  # (key, deg, narrowest range it applies to)
+            (f"soft_end_deg_by_joint.{kind}", deg, min(w for w, k in zip(width, JOINT_KIND) if k == kind))
+            for kind, deg in by_joint.items()]
+        for key, deg, narrowest in checks:
             if deg is not None and not 0 < np.radians(deg) < narrowest / 2:
                 raise ValueError(f"env.motor.{key} must be positive and below {np.degrees(narrowest) / 2:g} deg "
                                  f"(half the narrowest range it applies to), or null (off), got {deg}")
@@ -223,7 +223,7 @@ class FirmwareLimits:
                              f"{cfg.limit_stiffness_nm_per_rad} and {cfg.limit_damping_nms_per_rad}")
         self.speed = None if cfg.speed_limit_radps is None else float(cfg.speed_limit_radps)
         self.end = None if cfg.soft_end_deg is None else np.radians(  # per actuated joint (rad)
-            [float(by_joint.get(kind, cfg.soft_end_deg)) for kind in kinds])
+            [float(by_joint.get(kind, cfg.soft_end_deg)) for kind in JOINT_KIND])
         self.ranges = ranges
         self.k = cfg.limit_stiffness_nm_per_rad / gear  # fraction of peak torque per rad
         self.d = cfg.limit_damping_nms_per_rad / gear
