@@ -271,6 +271,20 @@ def test_a_run_learns_on_the_bare_motors_until_the_firmware_switch_and_ships_a_c
     assert curve["selected"]["env_steps"] >= 150
 
 
+def test_runs_that_differ_only_in_their_firmware_limits_are_the_same_run_before_the_switch(make_cfg, tmp_path):
+    """With train.firmware_from_steps, Eq. 4.2's probe measures the bare motors the run starts on,
+    so the limits a run will switch to do not change its networks, or anything else, before the switch."""
+    learners = []
+    for end in (8, 12):
+        run = tmp_path / f"end{end}"
+        run.mkdir()
+        train(make_cfg(*small(tmp_path, "train.steps=150", "train.firmware_from_steps=1000", "train.validate_every_steps=0",
+                              "env.motor.speed_limit_radps=6", f"env.motor.soft_end_deg={end}")), run)
+        learners.append(load(run / "checkpoints" / "last.pt")["loss"])
+    assert learners[0].keys() == learners[1].keys()
+    assert all(torch.equal(learners[0][k], learners[1][k]) for k in learners[0])
+
+
 def test_a_firmware_switch_without_firmware_limits_is_refused(make_cfg):
     with pytest.raises(ConfigError, match=r"train\.firmware_from_steps=.*env\.motor has none"):
         validate(make_cfg("train.firmware_from_steps=1000"))

@@ -59,11 +59,16 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     random.seed(cfg.seed)
 
     # ---- environment and agent ------------------------------------------------------------
+    firmware_from = int(cfg.train.get("firmware_from_steps", 0))  # the firmware limits' switch (0 = always on)
+    bare_env = without_firmware(cfg.env) if fall and firmware_from > 0 else None  # the env before the switch
     if fall:
         falls = fall_sampler(cfg.direction.name, cfg.env)  # the training falls (and their strength curriculum)
         falls.set_progress(0)
         env = make_environment(cfg.env, falls, episode_sums=True, record_head_acceleration=False, seed=cfg.seed)
-        input_scale = fall_input_scale(cfg.env, cache_dir=cfg.train.probe_cache_dir)
+        # Eq. 4.2's scales come from the motors the run starts on: with train.firmware_from_steps the
+        # bare ones, so runs that differ only in their firmware limits share the phase before the switch.
+        input_scale = fall_input_scale(bare_env if bare_env is not None else cfg.env,
+                                       cache_dir=cfg.train.probe_cache_dir)
         min_entropy = float(cfg.direction.min_entropy)
     else:
         env = make_gym_environment(cfg.env, seed=cfg.seed)
@@ -149,8 +154,6 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
     total = int(cfg.train.steps)
     remaining = total - state["frames"]
-    firmware_from = int(cfg.train.get("firmware_from_steps", 0))  # the firmware limits' switch (0 = always on)
-    bare_env = without_firmware(cfg.env) if firmware_from > 0 else None  # what validations before it run on
     if fall:
         falls.set_progress(state["frames"])  # a resumed run's curriculum goes on where it was
         env.base_env.set_firmware(state["frames"] >= firmware_from)
