@@ -536,26 +536,22 @@ def validate(cfg: Any) -> None:
         raise ConfigError(f"env.rest_hold_speed_mps={e.rest_hold_speed_mps} must be positive and below "
                           f"env.rest_hold_fallen_mps={e.rest_hold_fallen_mps}")
     positive("env.motor.no_load_speed_radps", e.motor.no_load_speed_radps)
-    narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())  # deg: soft ends and set-point margins
+    narrowest = min(hi - lo for lo, hi in joint_ranges_deg(ACTUATED_JOINTS).values())  # deg: set-point margins
     if e.motor.speed_limit_radps is not None:
         positive("env.motor.speed_limit_radps", e.motor.speed_limit_radps)
         if e.motor.speed_limit_band_radps >= e.motor.speed_limit_radps:
             raise ConfigError(f"env.motor.speed_limit_band_radps={e.motor.speed_limit_band_radps} must be below "
                               f"env.motor.speed_limit_radps={e.motor.speed_limit_radps}: the drive fades over the band below the limit")
     positive("env.motor.speed_limit_band_radps", e.motor.speed_limit_band_radps, strict=False)
-    if e.motor.soft_end_deg is not None:
-        positive("env.motor.soft_end_deg", e.motor.soft_end_deg)
-        if e.motor.soft_end_deg * 2 >= narrowest:
-            raise ConfigError(f"env.motor.soft_end_deg={e.motor.soft_end_deg} leaves no free range: it must be below "
-                              f"{narrowest / 2:g} deg, half the narrowest actuated joint's range")
-    if any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values()):  # the firmware's own checks of it (safefall/simulation/actuation.py), at start-up
+    positive("env.motor.limit_stiffness_nm_per_rad", e.motor.limit_stiffness_nm_per_rad, strict=False)
+    positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
+    if e.motor.soft_end_deg is not None or any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values()):
+        # the soft ends against each joint's range: the firmware's own checks (safefall/simulation/actuation.py), at start-up
         ranges = np.radians(list(joint_ranges_deg(ACTUATED_JOINTS).values()))
         try:
             FirmwareLimits(1, ranges, np.ones(len(ACTUATED_JOINTS)), as_dataclass(MotorConfig, e.motor))
         except ValueError as err:
             raise ConfigError(str(err)) from None
-    positive("env.motor.limit_stiffness_nm_per_rad", e.motor.limit_stiffness_nm_per_rad, strict=False)
-    positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
     sp = e.setpoint
     positive("env.setpoint.margin_deg", sp.margin_deg, strict=False)
     if sp.margin_deg * 2 >= narrowest:
