@@ -83,6 +83,32 @@ def test_the_validation_report_reruns_a_controllers_falls_at_the_test_rate(capsy
     assert out.startswith("forward, 2 validation falls at 1000 Hz; overall head-hit rate: policy")
 
 
+@pytest.mark.parametrize("direction,expected", [("forward", 0.0), ("backward", 1.0)])
+def test_the_torso_waist_contact_rate_reads_locked_falls_as_known(make_cfg, direction, expected):
+    """Calibration on known answers: locked joints fall forward onto the head with the torso and
+    waist off the floor, and backward onto the torso and waist (controllers/*/results.json's
+    baselines: 0 of 9 forward cases, 8 of 9 backward)."""
+    from omegaconf import OmegaConf
+
+    from safefall.reporting.evaluate import make_controller, run_falls
+    from safefall.reporting.validation import Validator, torso_waist_contact_rate
+    cfg = make_cfg(f"direction={direction}", "train.validation_falls=2")
+    v = Validator(cfg)
+    cases = [c for c in v.cases if c.name == "T0"]
+    locked = make_controller(OmegaConf.merge(cfg, {"controller": {"name": "locked"}}))
+    results, _ = run_falls(cfg.env, locked, cases, control_hz=v.test_rate[0], substeps=v.test_rate[1], seed=v.seed)
+    assert torso_waist_contact_rate(results, cases) == expected
+
+
+def test_the_torso_waist_contact_rate_counts_falls_above_the_force_threshold():
+    from safefall.reporting.validation import torso_waist_contact_rate
+    falls = validation_falls("forward", FallsConfig(), 4, seed=0)
+    forces = dict(zip([f.name for f in falls], (0.0, 12.5, 0.0, 800.0)))
+    results = {n: {"categories": {"torso_waist": {"max_force_N": F}}} for n, F in forces.items()}
+    assert torso_waist_contact_rate(results, falls) == 0.5
+    assert torso_waist_contact_rate(results, falls, above_n=100.0) == 0.25
+
+
 def test_near_case_falls_are_jittered_copies_of_each_test_case():
     from safefall.simulation.falls import test_cases
     from safefall.reporting.validation import near_case_falls
@@ -149,6 +175,7 @@ def test_the_validation_report_draws_unseen_falls_from_another_seed(capsys, tmp_
         tables[seed] = json.loads((tmp_path / f"{seed}.json").read_text())
     main([folder, "--falls", "3", "--json", str(tmp_path / "own.json")])
     assert json.loads((tmp_path / "own.json").read_text()) == tables["20240"]
+    assert set(tables["777"]["torso_waist_contact_rate"]) == {"policy", "locked"}
     assert (tables["20240"]["seed"], tables["777"]["seed"]) == (20240, 777)
 
 

@@ -124,6 +124,14 @@ def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
     return rows
 
 
+def torso_waist_contact_rate(results: dict[str, dict[str, Any]], falls: list[FallSpec], above_n: float = 0.0) -> float:
+    """Share of ``falls`` whose torso or waist (Table 2's category) took a contact force above
+    ``above_n`` newtons. Issue 17's nine-case criterion is a torso/waist force no higher than
+    locked's, and locked's is 0 N in every forward case (its head lands first), so on one case it
+    is a knife-edge; this is the same criterion over the training distribution."""
+    return float(np.mean([results[f.name]["categories"]["torso_waist"]["max_force_N"] > above_n for f in falls]))
+
+
 def near_case_falls(cases: list[FallSpec], copies: int, jitter: float) -> list[FallSpec]:
     """``copies`` of every test case with the training falls' uniform jitter on every initial
     position and velocity (4.1.2; reference-facts), named ``CASE#k``. A case's head hit is one
@@ -222,17 +230,20 @@ def main(argv: list[str] | None = None) -> None:
         return
     falls, hz = validator.falls, validator.validation_rate[0]
     hits = {}
+    waist = {}
     terms = {}
     for name, controller in _policy_and_locked(cfg, folder, args.mirror_average, args.rest_hold, _lock(args),
                                                _route(args)):
         results = validator.run(controller, sums=args.terms)
         hits[name] = [bool(results[f.name]["head_hit"]) for f in falls]
+        waist[name] = torso_waist_contact_rate(results, falls)
         if args.terms:
             terms[name] = sums_by_head_hit(results)
     rows = head_hits_by_arms(falls, hits)
     print(f"{cfg.direction.name}, {len(falls)} validation falls at {hz:g} Hz; overall head-hit rate: "
           + ", ".join(f"{n} {np.mean(h):.2f}" for n, h in hits.items()))
     print(format_by_arms(rows))
+    print("torso or waist contact (any force): " + ", ".join(f"{n} {r:.2f}" for n, r in waist.items()))
     cell = lambda x: "       -" if x is None else f"{x:8.3f}"  # noqa: E731
     for name, table in terms.items():
         print(f"{name}: episode sums, mean over falls that hit the head / that do not")
@@ -241,7 +252,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         Path(args.json).write_text(json.dumps({"direction": cfg.direction.name, "falls": len(falls),
                                                "seed": validator.seed, "control_hz": hz, "rows": rows,
-                                               "episode_sums": terms}, indent=1))
+                                               "torso_waist_contact_rate": waist, "episode_sums": terms}, indent=1))
 
 
 def _lock(args: Any) -> tuple[list[str], float | None] | None:
