@@ -85,8 +85,8 @@ def test_the_validation_report_reruns_a_controllers_falls_at_the_test_rate(capsy
 
 @pytest.mark.parametrize("direction,expected", [("forward", 0.0), ("backward", 1.0)])
 def test_the_torso_waist_contact_rate_reads_locked_falls_as_known(make_cfg, direction, expected):
-    """Calibration on known answers: locked joints fall forward onto the head with the torso and
-    waist off the floor, and backward onto the torso and waist (controllers/*/results.json's
+    """Calibration on known answers: in T0 locked joints fall forward onto the head with the torso
+    and waist off the floor, and backward onto the torso and waist (controllers/*/results.json's
     baselines: 0 of 9 forward cases, 8 of 9 backward)."""
     from omegaconf import OmegaConf
 

@@ -127,8 +127,9 @@ def head_hits_by_arms(falls: list[FallSpec], hits: dict[str, list[bool]],
 def torso_waist_contact_rate(results: dict[str, dict[str, Any]], falls: list[FallSpec], above_n: float = 0.0) -> float:
     """Share of ``falls`` whose torso or waist (Table 2's category) took a contact force above
     ``above_n`` newtons. Issue 17's nine-case criterion is a torso/waist force no higher than
-    locked's, and locked's is 0 N in every forward case (its head lands first), so on one case it
-    is a knife-edge; this is the same criterion over the training distribution."""
+    locked's, and locked's is 0 N in every forward case (its head lands first), so one case decides
+    it; this is the criterion over the training distribution (locked forward: 0.20 of the uniform
+    validation falls, docs/experiments.md)."""
     return float(np.mean([results[f.name]["categories"]["torso_waist"]["max_force_N"] > above_n for f in falls]))
 
 
