@@ -129,7 +129,8 @@ def torso_waist_contact_rate(results: dict[str, dict[str, Any]], falls: list[Fal
     ``above_n`` newtons. Issue 17's nine-case criterion is a torso/waist force no higher than
     locked's, and locked's is 0 N in every forward case (its head lands first), so one case decides
     it; this is the criterion over the training distribution (locked forward: 0.20 of the uniform
-    validation falls, docs/experiments.md)."""
+    validation falls, docs/experiments.md). It compares ``max_force_N``, as the scorecard's
+    criterion does, not the category's ``hit`` flag (contacts from ``env.contact_force_threshold_n``)."""
     return float(np.mean([results[f.name]["categories"]["torso_waist"]["max_force_N"] > above_n for f in falls]))
 
 
