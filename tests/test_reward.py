@@ -9,7 +9,7 @@ from safefall.simulation import reward as R
 from safefall.simulation.actuation import MotorConfig
 from safefall.simulation.env import FallEnv
 from safefall.simulation.falls import FixedFalls, test_cases
-from safefall.simulation.model import PART_NAMES
+from safefall.simulation.model import IMPACT_CATEGORIES, PART_NAMES
 
 W = R.RewardWeights()
 
@@ -39,7 +39,7 @@ def test_actuation_cost_is_quadratic_and_negative():
 
 
 def test_terms_split_into_future_and_immediate_parts():
-    assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact")
+    assert R.FUTURE_TERMS == ("impact", "energy", "head", "head_contact", "torso_contact")
     assert R.IMMEDIATE_TERMS == ("actuation", "upright", "range_end", "joint_speed", "action_rate",
                                 "trunk_rotation")
 
@@ -117,6 +117,39 @@ def test_head_contact_costs_nothing_in_a_fall_that_keeps_the_head_off_the_floor(
         td = env.step(td.set("action", torch.zeros(1, 8)))
         assert td["next", "reward_terms", "head_contact"].item() == 0.0
         td = td["next"]
+
+
+def _torso_contact_costs(direction: str, **env_kw) -> tuple[list[float], list[bool], list[float]]:
+    """Per step of test case T0 with the torso-contact cost on (c_tc = 2): the cost, whether the
+    running record shows a torso/waist hit, and the future reward less the other future terms."""
+    env = FallEnv(FixedFalls(test_cases(direction)[:1]), 1, reward_weights=R.RewardWeights(torso_contact=2.0), **env_kw)
+    parts = [PART_NAMES.index(p) for p in IMPACT_CATEGORIES["torso_waist"]]
+    td = env.reset()
+    costs, hits, rest = [], [], []
+    for _ in range(env.max_steps):
+        nxt = env.step(td.set("action", torch.zeros(1, 8)))["next"]
+        costs.append(nxt["reward_terms", "torso_contact"].item())
+        hits.append(bool(nxt["impacts", "hit"][0, parts].any()))
+        rest.append(nxt["reward_future"].item() - sum(nxt["reward_terms", t].item() for t in R.FUTURE_TERMS if t != "torso_contact"))
+        td = nxt
+    return costs, hits, rest
+
+
+def test_torso_contact_costs_c_tc_once_on_the_step_the_torso_or_waist_first_touches_the_floor():
+    """Locked backward T0 lands the torso/waist (the shipped baseline: 8 of 9 backward cases): one
+    step carries -c_tc, the first whose running record shows a torso/waist hit, and it is part of
+    the future (rewritten) reward. Off by default (not in the thesis)."""
+    costs, hits, rest = _torso_contact_costs("backward", actuation="locked")
+    first = hits.index(True)
+    assert costs[first] == -2.0 and sum(costs) == -2.0
+    np.testing.assert_allclose(rest, costs, atol=1e-5)
+    assert R.torso_contact_cost(np.array([True]), W)[0] == 0.0
+
+
+def test_torso_contact_costs_nothing_where_the_torso_and_waist_stay_off_the_floor():
+    """Locked forward T0 lands no torso/waist (0 of 9 forward cases): the cost stays 0."""
+    costs, hits, _ = _torso_contact_costs("forward", actuation="locked")
+    assert not any(hits) and all(c == 0.0 for c in costs)
 
 
 def test_a_joint_counts_at_a_range_end_it_moved_into_not_one_it_started_at():

@@ -68,8 +68,8 @@ from safefall.simulation import reward as R
 from safefall.simulation.actuation import FirmwareLimits, MotorConfig, Motors, Servo, SetpointConfig, delay_steps
 from safefall.simulation.falls import DIRECTIONS, FallSource, FallSpec, nearest_axis
 from safefall.simulation.impacts import ImpactRecorder
-from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS, IMU_SITES,
-                            PART_NAMES, Humanoid, PhysicsConfig, load_model)
+from safefall.simulation.model import (ACTUATED_JOINTS, BODY_PARTS, COCONTRACTED_JOINTS, HOLD_DAMPING, HOLD_STIFFNESS,
+                            IMPACT_CATEGORIES, IMU_SITES, PART_NAMES, Humanoid, PhysicsConfig, load_model)
 
 ACTUATIONS = ("motors", "locked")
 #: Observation entries the policy sees, in the order ObservationAssembly concatenates them (4.1.4).
@@ -97,6 +97,8 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWA
 _A, _P, _I3 = len(ACTUATED_JOINTS), len(BODY_PARTS), 3 * len(IMU_SITES)
 _HEAD = PART_NAMES.index("head")
 _KNEE = PART_NAMES.index("knee")
+#: Section 5.1's torso/waist category (the torso-contact cost's parts).
+_TORSO_WAIST = [PART_NAMES.index(p) for p in IMPACT_CATEGORIES["torso_waist"]]
 #: The torso IMU's three gyro columns within the "imu_gyro" output (the trunk-rotation cost's input).
 _TORSO_GYRO_COLS = slice(3 * IMU_SITES.index("imu_torso"), 3 * IMU_SITES.index("imu_torso") + 3)
 #: Every float output of a step, declared once: key (nested as a tuple) -> width. Three groups:
@@ -249,6 +251,7 @@ class FallEnv(EnvBase):
         self._p_prev = np.zeros(n)
         self._head_prev = np.zeros(n)
         self._head_hit_prev = np.zeros(n, dtype=bool)
+        self._torso_hit_prev = np.zeros(n, dtype=bool)
         self._left_start = np.zeros((n, len(ACTUATED_JOINTS), 2), dtype=bool)  # for the range-end term
         self._action_prev = np.zeros((n, len(ACTUATED_JOINTS)))  # for the action-rate term: the last command
         self._peak_qd = np.zeros((n, len(ACTUATED_JOINTS)))  # for the joint-speed term's excess: this step's peak |speed|
@@ -580,6 +583,7 @@ class FallEnv(EnvBase):
         lay = self._layout
         head = buf[:, lay["head_height"].start].copy()
         head_hit = self.impacts.hit[:, _HEAD].copy()  # the running record: False again after a reset
+        torso_hit = self.impacts.hit[:, _TORSO_WAIST].any(axis=1)
         w, dt, zero = self.weights, self.control_dt, np.zeros(self.num_envs)
         range_end = action_rate = zero
         if step and w.range_end > 0:  # off by default: nothing to track
@@ -601,13 +605,14 @@ class FallEnv(EnvBase):
                           if step and self.actuation == "motors" else zero),
             "upright": R.torso_tilt_cost(buf[:, lay["torso_cos_tilt"].start], w) if step else zero,
             "head_contact": R.head_contact_cost(head_hit & ~self._head_hit_prev, w) if step else zero,
+            "torso_contact": R.torso_contact_cost(torso_hit & ~self._torso_hit_prev, w) if step else zero,
             "range_end": range_end,
             "joint_speed": (R.joint_speed_cost(self._peak_qd if self._track_peak_qd else buf[:, lay["actuator_vel"]], w)
                             if step and self._joint_speed_charged() else zero),
             "action_rate": action_rate,
             "trunk_rotation": trunk_rotation,
         }
-        self._p_prev, self._head_prev, self._head_hit_prev = p, head, head_hit
+        self._p_prev, self._head_prev, self._head_hit_prev, self._torso_hit_prev = p, head, head_hit, torso_hit
         for k, v in terms.items():
             buf[:, lay["reward_terms", k].start] = v
         future = sum(terms[t] for t in R.FUTURE_TERMS)

@@ -36,6 +36,12 @@ been reduced enough"),
 after Fujiwara et al. (2006), who kept the head off the floor in forward falls by minimising the
 trunk's excess angular momentum at knee-ground contact (chapter 2). Before the knees land, the
 ankles cannot brake the rotation (Fujiwara et al. 2004, chapter 2), so nothing is charged.
+An eleventh, torso contact (``torso_contact``), is not in the thesis and is off by default: a
+one-off cost at the torso's or waist's first floor contact, as ``head_contact`` is for the head.
+Issue 17 fails a forward controller for any torso/waist force in a test case where locked has
+none, and locked has none in all nine forward cases; Eq. 4.4 charges such a contact by its force
+(Table 2 weights it 20, a fifth of the head's), so a short touch costs little. It is a future
+term, so Eq. 4.1 spreads it over the steps that led to it.
 All functions work on numpy arrays batched over the leading axis.
 """
 
@@ -45,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact")
+FUTURE_TERMS: tuple[str, ...] = ("impact", "energy", "head", "head_contact", "torso_contact")
 IMMEDIATE_TERMS: tuple[str, ...] = ("actuation", "upright", "range_end", "joint_speed", "action_rate",
                                   "trunk_rotation")
 TERMS: tuple[str, ...] = FUTURE_TERMS + IMMEDIATE_TERMS
@@ -69,6 +75,7 @@ class RewardWeights:
     joint_speed_above_radps: float = 0.0  # v_js: c_js charges only the speed above this, each joint's peak over the control step's physics steps (0 = all of it, at the step's end)
     joint_speed_with_firmware: bool = False  # c_js charges only while env.motor's firmware limits are on: with train.firmware_from_steps, from the switch on (a run learns the fall on bare motors first, then the limits and this cost together)
     action_rate: float = 0.0  # c_ar, cost per squared change of each motor command (in [-1, 1]) between control steps (not in the thesis; 0 = off)
+    torso_contact: float = 0.0  # c_tc, cost once per fall at the torso's or waist's first floor contact (section 5.1's torso/waist category; not in the thesis; 0 = off)
     trunk_rotation: float = 0.0  # c_tr, cost per (rad/s)^2 of the torso's angular speed per step once a knee has touched the floor (not in the thesis; 0 = off)
 
 
@@ -92,6 +99,12 @@ def head_contact_cost(first_contact: np.ndarray, w: RewardWeights) -> np.ndarray
     """Not in the thesis: R = -c_hc on the step the head first touches the floor (``first_contact``
     a boolean per fall), 0 on every other step: a head touch costs c_hc whatever its force."""
     return -w.head_contact * first_contact.astype(np.float64)
+
+
+def torso_contact_cost(first_contact: np.ndarray, w: RewardWeights) -> np.ndarray:
+    """Not in the thesis: R = -c_tc on the step the torso or waist (any of section 5.1's
+    torso/waist parts) first touches the floor, 0 on every other step, whatever the force."""
+    return -w.torso_contact * first_contact.astype(np.float64)
 
 
 def actuation_cost(action: np.ndarray, w: RewardWeights) -> np.ndarray:
