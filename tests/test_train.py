@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 from safefall.checkpoint import CheckpointError, load, save_atomic
 from safefall.config import ConfigError, validate
 from safefall.learning.replay import MirrorAugmentation
-from safefall.learning.train import train
+from safefall.learning.train import stop_for_time, train
 from safefall.simulation.model import ACTUATED_JOINTS
 
 from conftest import ROOT
@@ -457,6 +457,14 @@ def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_p
     # env.episode_s=0.3 at 100 Hz: episodes end every 30 steps; which boundary comes first depends on the machine
     assert steps % 30 == 0 and 30 <= steps < 100000
     assert (run / "policy.pt").is_file() and len(results["cases"]) == 9
+
+
+def test_the_time_limit_reserves_the_next_episode_and_the_closing_validation():
+    """A run stops at a boundary once one more episode and the closing validation, at their last
+    measured durations, would take it past train.time_limit_min; before they are measured, at the limit."""
+    assert not stop_for_time(3500.0, 3600.0, episode_wall_s=5.0, validation_wall_s=20.0)
+    assert stop_for_time(3580.0, 3600.0, episode_wall_s=5.0, validation_wall_s=20.0)
+    assert not stop_for_time(3599.0, 3600.0, 0.0, 0.0) and stop_for_time(3600.0, 3600.0, 0.0, 0.0)
 
 
 def _run(*args, **kw):

@@ -174,6 +174,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     time_limit_s = None if cfg.train.time_limit_min is None else 60.0 * float(cfg.train.time_limit_min)
     t_start = time.perf_counter() - state["elapsed_s"]
     t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
+    t_boundary, episode_wall_s, validation_wall_s = None, 0.0, 0.0  # for the time limit's reserve (stop_for_time)
     for data in () if collector is None else collector:  # not `or`: an endless collector has no len()
         frames = data.batch_size.numel()
         state["frames"] += frames
@@ -199,7 +200,11 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             state["updates"] += n_updates
         progress.update(frames, window)
         at_boundary = writer is None or writer.pending_transitions == 0
-        out_of_time = time_limit_s is not None and time.perf_counter() - t_start >= time_limit_s
+        if at_boundary:
+            now = time.perf_counter()
+            episode_wall_s, t_boundary = (now - t_boundary if t_boundary is not None else 0.0), now
+        out_of_time = time_limit_s is not None and stop_for_time(time.perf_counter() - t_start, time_limit_s,
+                                                                  episode_wall_s, validation_wall_s)
         done = at_boundary and (state["frames"] >= total or out_of_time)
         if state["frames"] - last_log >= cfg.train.log_every_steps or done:
             now = time.perf_counter()
@@ -222,7 +227,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
             bare = state["frames"] < firmware_from  # scored on the bare motors, not the env it ships in: never selected
             validator.env_cfg = bare_env if bare else cfg.env
+            t_val = time.perf_counter()
             row = _validate(validator, average.module, device, state, window, cfg, selectable=not (held or bare))
+            validation_wall_s = time.perf_counter() - t_val
+            t_boundary = None if t_boundary is None else t_boundary + validation_wall_s  # an episode's time is collection's
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
@@ -277,6 +285,15 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
 
 
 @torch.no_grad()
+def stop_for_time(elapsed_s: float, limit_s: float, episode_wall_s: float, validation_wall_s: float) -> bool:
+    """``train.time_limit_min``: stop now, so that the run's last episode and last validation end
+    by the limit too. Issue 17 counts a controller's whole training wall-clock against its 60
+    minutes; a run that only stops collecting at the limit overruns it by the wait for the next
+    episode boundary and the closing validation. Both are reserved at their latest measured
+    durations (0 until measured)."""
+    return elapsed_s + episode_wall_s + validation_wall_s >= limit_s
+
+
 def evaluate_gym(env, actor, episodes: int, device) -> float:
     """Mean return of the policy's mean action over full episodes of a Gymnasium task."""
     controller = policy_controller(actor, device)
