@@ -284,7 +284,6 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     return results
 
 
-@torch.no_grad()
 def stop_for_time(elapsed_s: float, limit_s: float, episode_wall_s: float, validation_wall_s: float) -> bool:
     """``train.time_limit_min``: stop now, so that the run's last episode and last validation end
     by the limit too. Issue 17 counts a controller's whole training wall-clock against its 60
@@ -294,6 +293,7 @@ def stop_for_time(elapsed_s: float, limit_s: float, episode_wall_s: float, valid
     return elapsed_s + episode_wall_s + validation_wall_s >= limit_s
 
 
+@torch.no_grad()
 def evaluate_gym(env, actor, episodes: int, device) -> float:
     """Mean return of the policy's mean action over full episodes of a Gymnasium task."""
     controller = policy_controller(actor, device)
