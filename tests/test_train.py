@@ -459,12 +459,13 @@ def test_a_time_limit_ends_training_at_the_next_episode_boundary(make_cfg, tmp_p
     assert (run / "policy.pt").is_file() and len(results["cases"]) == 9
 
 
-def test_the_time_limit_reserves_the_next_episode_and_the_closing_validation():
-    """A run stops at a boundary once one more episode and the closing validation, at their last
-    measured durations, would take it past train.time_limit_min; before they are measured, at the limit."""
-    assert not stop_for_time(3500.0, 3600.0, episode_wall_s=5.0, validation_wall_s=20.0)
-    assert stop_for_time(3580.0, 3600.0, episode_wall_s=5.0, validation_wall_s=20.0)
-    assert not stop_for_time(3599.0, 3600.0, 0.0, 0.0) and stop_for_time(3600.0, 3600.0, 0.0, 0.0)
+def test_the_time_limit_reserves_the_next_episode_and_the_closing_validation_and_checkpoint():
+    """A run stops at a boundary once one more episode, the closing validation and checkpoint, at
+    their last measured durations, would take it past train.time_limit_min; before they are
+    measured, at the limit."""
+    assert not stop_for_time(3500.0, 3600.0, 5.0, 20.0, 5.0)
+    assert stop_for_time(3575.0, 3600.0, 5.0, 20.0, 5.0)
+    assert not stop_for_time(3599.0, 3600.0, 0.0, 0.0, 0.0) and stop_for_time(3600.0, 3600.0, 0.0, 0.0, 0.0)
 
 
 def _run(*args, **kw):

@@ -174,7 +174,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     time_limit_s = None if cfg.train.time_limit_min is None else 60.0 * float(cfg.train.time_limit_min)
     t_start = time.perf_counter() - state["elapsed_s"]
     t_log, frames_log, updates_log = time.perf_counter(), state["frames"], state["updates"]
-    t_boundary, episode_wall_s, validation_wall_s = None, 0.0, 0.0  # for the time limit's reserve (stop_for_time)
+    t_boundary, episode_wall_s, validation_wall_s, checkpoint_wall_s = None, 0.0, 0.0, 0.0  # the time limit's reserve (stop_for_time)
     for data in () if collector is None else collector:  # not `or`: an endless collector has no len()
         frames = data.batch_size.numel()
         state["frames"] += frames
@@ -204,7 +204,7 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             now = time.perf_counter()
             episode_wall_s, t_boundary = (now - t_boundary if t_boundary is not None else 0.0), now
         out_of_time = time_limit_s is not None and stop_for_time(time.perf_counter() - t_start, time_limit_s,
-                                                                  episode_wall_s, validation_wall_s)
+                                                                  episode_wall_s, validation_wall_s, checkpoint_wall_s)
         done = at_boundary and (state["frames"] >= total or out_of_time)
         if state["frames"] - last_log >= cfg.train.log_every_steps or done:
             now = time.perf_counter()
@@ -241,7 +241,10 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
             state["elapsed_s"] = time.perf_counter() - t_start
             state["window"] = {k: list(v) for k, v in window.items()}
+            t_ckpt = time.perf_counter()
             ckpt.save_atomic(_snapshot(loss, optimizer, buffer, env, state, average), last)
+            checkpoint_wall_s = time.perf_counter() - t_ckpt
+            t_boundary = None if t_boundary is None else t_boundary + checkpoint_wall_s
             last_ckpt = state["frames"]
         if done:
             break
@@ -284,13 +287,13 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
     return results
 
 
-def stop_for_time(elapsed_s: float, limit_s: float, episode_wall_s: float, validation_wall_s: float) -> bool:
-    """``train.time_limit_min``: stop now, so that the run's last episode and last validation end
-    by the limit too. Issue 17 counts a controller's whole training wall-clock against its 60
-    minutes; a run that only stops collecting at the limit overruns it by the wait for the next
-    episode boundary and the closing validation. Both are reserved at their latest measured
-    durations (0 until measured)."""
-    return elapsed_s + episode_wall_s + validation_wall_s >= limit_s
+def stop_for_time(elapsed_s: float, limit_s: float, *reserve_s: float) -> bool:
+    """``train.time_limit_min``: stop now, so that what a run does after its last step ends by the
+    limit too. Issue 17 counts a controller's whole training wall-clock against its 60 minutes; a
+    run that only stopped collecting at the limit overran it by 25-30 s: the wait for the next
+    episode boundary, the closing validation and the closing checkpoint. ``reserve_s`` are those,
+    each at its latest measured duration (0 until measured)."""
+    return elapsed_s + sum(reserve_s) >= limit_s
 
 
 @torch.no_grad()
