@@ -146,7 +146,7 @@ class AgentConfig:
 @dataclass
 class TrainConfig:
     steps: int = 5000  # environment steps (transitions, summed over parallel falls); a fall task ends at the first episode boundary at or past it, as time_limit_min does, so the last validation and checkpoint see whole episodes
-    time_limit_min: Optional[float] = None  # also stop (at an episode boundary) so that the run, its last episode and last validation included, ends by this much wall-clock (each reserved at its latest measured duration), counted over the whole run across resumes (a 55-minute run resumed for 50 more: 105)
+    time_limit_min: Optional[float] = None  # also stop (at an episode boundary) so that the run, its last episode and last validation included, ends by this much wall-clock (the closing validation and checkpoint reserved at their measured durations), counted over the whole run across resumes (a 55-minute run resumed for 50 more: 105)
     init_random_steps: int = 1000  # uniformly random actions before the policy acts (Table 1)
     steps_per_batch: int = 10  # control steps per collector batch (x num_envs transitions)
     updates_per_step: float = 1.0  # SAC updates per environment step (Table 1: one)

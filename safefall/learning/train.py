@@ -229,8 +229,9 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             validator.env_cfg = bare_env if bare else cfg.env
             t_val = time.perf_counter()
             row = _validate(validator, average.module, device, state, window, cfg, selectable=not (held or bare))
-            validation_wall_s = time.perf_counter() - t_val
-            t_boundary = None if t_boundary is None else t_boundary + validation_wall_s  # an episode's time is collection's
+            took = time.perf_counter() - t_val
+            validation_wall_s = max(validation_wall_s, took)  # the slowest so far: they vary with the machine's load
+            t_boundary = None if t_boundary is None else t_boundary + took  # an episode's time is collection's
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
@@ -292,7 +293,7 @@ def stop_for_time(elapsed_s: float, limit_s: float, *reserve_s: float) -> bool:
     limit too. Issue 17 counts a controller's whole training wall-clock against its 60 minutes; a
     run that only stopped collecting at the limit overran it by 25-30 s: the wait for the next
     episode boundary, the closing validation and the closing checkpoint. ``reserve_s`` are those,
-    each at its latest measured duration (0 until measured)."""
+    as measured: the latest episode and checkpoint, the slowest validation (0 until measured)."""
     return elapsed_s + sum(reserve_s) >= limit_s
 
 
