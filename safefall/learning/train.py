@@ -203,8 +203,12 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
         if at_boundary:
             now = time.perf_counter()
             episode_wall_s, t_boundary = (now - t_boundary if t_boundary is not None else 0.0), now
-        out_of_time = time_limit_s is not None and stop_for_time(time.perf_counter() - t_start, time_limit_s,
-                                                                  episode_wall_s, validation_wall_s, checkpoint_wall_s)
+        # a validation or checkpoint due at this boundary runs before the next episode: reserved twice
+        due_val = validator is not None and state["frames"] - last_val >= cfg.train.validate_every_steps
+        due_ckpt = state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps
+        out_of_time = time_limit_s is not None and stop_for_time(
+            time.perf_counter() - t_start, time_limit_s, episode_wall_s,
+            validation_wall_s * (1 + due_val), checkpoint_wall_s * (1 + due_ckpt))
         done = at_boundary and (state["frames"] >= total or out_of_time)
         if state["frames"] - last_log >= cfg.train.log_every_steps or done:
             now = time.perf_counter()
