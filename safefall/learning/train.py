@@ -200,9 +200,8 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             state["updates"] += n_updates
         progress.update(frames, window)
         at_boundary = writer is None or writer.pending_transitions == 0
-        if at_boundary:
-            now = time.perf_counter()
-            episode_wall_s, t_boundary = (now - t_boundary if t_boundary is not None else 0.0), now
+        if at_boundary and t_boundary is not None:
+            episode_wall_s = time.perf_counter() - t_boundary
         # a validation or checkpoint due at this boundary runs before the next episode: reserved twice
         due_val = validator is not None and state["frames"] - last_val >= cfg.train.validate_every_steps
         due_ckpt = state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps
@@ -225,17 +224,14 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
             progress.write(_one_line(metrics, state))
             sums, n_logged, last_log = {}, 0, state["frames"]
             t_log, frames_log, updates_log = now, state["frames"], state["updates"]
-        if validator is not None and at_boundary and (state["frames"] - last_val >= cfg.train.validate_every_steps
-                                                      or done):
+        if at_boundary and (due_val or done) and validator is not None:
             state["elapsed_s"] = time.perf_counter() - t_start
             held = state["frames"] < warmup.steps  # the actor has not moved yet: scored, never selected
             bare = state["frames"] < firmware_from  # scored on the bare motors, not the env it ships in: never selected
             validator.env_cfg = bare_env if bare else cfg.env
             t_val = time.perf_counter()
             row = _validate(validator, average.module, device, state, window, cfg, selectable=not (held or bare))
-            took = time.perf_counter() - t_val
-            validation_wall_s = max(validation_wall_s, took)  # the slowest so far: they vary with the machine's load
-            t_boundary = None if t_boundary is None else t_boundary + took  # an episode's time is collection's
+            validation_wall_s = max(validation_wall_s, time.perf_counter() - t_val)  # the slowest so far: they vary with load
             logger.log({f"validation/{k}": v for k, v in row.items()}, step=state["frames"])
             progress.write(f"validation at {state['frames']} steps: head-hit rate {row['validation_head_hit_rate']:.2f} on "
                            f"{len(validator.falls)} validation falls; test cases {row['test_head_hits']}/{len(validator.cases)}"
@@ -243,14 +239,15 @@ def train(cfg: Any, run_dir: Path) -> dict[str, Any]:
                            f"{' (actor held: not selectable)' if held else ''}"
                            f"{' (bare motors, before train.firmware_from_steps: not selectable)' if bare else ''}")
             last_val = state["frames"]
-        if at_boundary and (state["frames"] - last_ckpt >= cfg.train.checkpoint_every_steps or done):
+        if at_boundary and (due_ckpt or done):
             state["elapsed_s"] = time.perf_counter() - t_start
             state["window"] = {k: list(v) for k, v in window.items()}
             t_ckpt = time.perf_counter()
             ckpt.save_atomic(_snapshot(loss, optimizer, buffer, env, state, average), last)
             checkpoint_wall_s = time.perf_counter() - t_ckpt
-            t_boundary = None if t_boundary is None else t_boundary + checkpoint_wall_s
             last_ckpt = state["frames"]
+        if at_boundary:
+            t_boundary = time.perf_counter()  # the next episode's wall-clock starts after this boundary's validation and checkpoint
         if done:
             break
     progress.close()
