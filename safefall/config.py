@@ -545,7 +545,8 @@ def validate(cfg: Any) -> None:
     positive("env.motor.speed_limit_band_radps", e.motor.speed_limit_band_radps, strict=False)
     positive("env.motor.limit_stiffness_nm_per_rad", e.motor.limit_stiffness_nm_per_rad, strict=False)
     positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
-    if e.motor.soft_end_deg is not None or any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values()):
+    if (e.motor.soft_end_deg is not None or e.motor.get("soft_end_band_deg", 0.0)
+            or any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values())):
         # the soft ends against each joint's range: the firmware's own checks (safefall/simulation/actuation.py), at start-up
         ranges = np.radians(list(joint_ranges_deg(ACTUATED_JOINTS).values()))
         try:

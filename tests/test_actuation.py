@@ -356,6 +356,30 @@ def test_a_speed_limit_band_keeps_a_light_foot_from_chattering_past_the_limit():
     assert 5.5 < qd_band.max() <= 6.1  # measured 6.00
 
 
+def _pushed_into_a_soft_end(timestep: float, **motor) -> np.ndarray:
+    """The ankle driven at 70 % of its torque into its 8 deg soft end (the backward firmware run's
+    seed 0 does this from 0.17 s to 0.62 s of T_F+); its speed over the last 0.3 s of 0.6."""
+    firmware = MotorConfig(soft_end_deg=8.0, speed_limit_radps=6.0, speed_limit_band_radps=2.0, **motor)
+    _, qd, _ = _weightless_push(ANKLE, -30.0, 0.6, timestep, firmware=firmware, torque=-0.7)
+    return qd[-int(round(0.3 / timestep)):]
+
+
+def test_a_soft_end_band_brings_an_ankle_pushed_into_its_soft_end_to_rest_where_the_cut_chatters():
+    """At 1 kHz the cut at the soft end is a switch in the angle: full drive outside, the spring
+    inside, and the foot crosses it back and forth (the shaking E4 reads); fading the drive over
+    2 deg outside the soft end lets it come to rest there."""
+    assert _pushed_into_a_soft_end(1e-3).std() > 0.5  # rad/s; measured 0.96
+    assert _pushed_into_a_soft_end(1e-3, soft_end_band_deg=2.0).std() < 0.05  # measured 0.001
+
+
+def test_at_the_trainings_5_ms_a_soft_end_band_with_light_damping_settles_where_the_default_swings():
+    """At 5 ms the soft end's explicit damping is stable only below about 2 x inertia / timestep
+    (about 7 Nms/rad for the foot): the default cut with 10 Nms/rad swings the foot by degrees, a
+    2 deg band with 5 Nms/rad holds it still."""
+    assert _pushed_into_a_soft_end(5e-3).std() > 5.0  # rad/s; measured 9.5
+    assert _pushed_into_a_soft_end(5e-3, soft_end_band_deg=2.0, limit_damping_nms_per_rad=5.0).std() < 0.05  # 0.004
+
+
 def test_an_implicit_brake_holds_a_light_foot_where_a_strong_explicit_one_oscillates():
     """A full-torque ankle in the air at the training's 5 ms under a 3 rad/s limit with a 100 Nms/rad
     brake: computed from the step's starting speed the brake overshoots and the foot swings back
@@ -395,7 +419,9 @@ def test_firmware_limits_leave_a_command_inside_them_alone():
                                          ({"soft_end_deg": 16.0}, "soft_end_deg"),
                                          ({"soft_end_deg": 8.0, "soft_end_deg_by_joint": {"kne": 12.0}}, "valid kinds"),
                                          ({"limit_damping_nms_per_rad": -1.0}, "limit_damping"),
-                                         ({"speed_limit_radps": 4.0, "speed_limit_band_radps": 4.0}, "band")])
+                                         ({"speed_limit_radps": 4.0, "speed_limit_band_radps": 4.0}, "band"),
+                                         ({"soft_end_band_deg": 2.0}, "soft_end_band_deg"),
+                                         ({"soft_end_deg": 8.0, "soft_end_band_deg": -1.0}, "soft_end_band_deg")])
 def test_firmware_limits_that_cannot_hold_are_rejected(motor, match):
     with pytest.raises(ValueError, match=match):
         FallEnv(FixedFalls(test_cases("forward")[:1]), 1, motor=MotorConfig(**motor))

@@ -68,12 +68,13 @@ class MotorConfig:
     soft_end_deg_by_joint: dict[str, Optional[float]] = field(default_factory=lambda: dict.fromkeys(JOINT_KINDS))  # not in the thesis: a joint kind's own soft end stops (both legs) in place of soft_end_deg, e.g. env.motor.soft_end_deg_by_joint.knee=12; needs soft_end_deg; null = soft_end_deg
     limit_stiffness_nm_per_rad: float = 1000.0  # firmware end stop: torque per rad inside it
     limit_damping_nms_per_rad: float = 10.0  # firmware end stop and speed limit: torque per rad/s toward the end, or past the speed limit (30-100 made the feet swing at 8-12 rad/s at a 3 rad/s limit: docs/model.md)
+    soft_end_band_deg: float = 0.0  # not in the thesis: the drive toward a range end fades linearly to zero over this band outside each soft end stop, as speed_limit_band_radps fades it below the speed limit; 0 = cut at the soft end, which chatters (an ankle pushed into it rings at about 0.3 deg: docs/experiments.md); needs soft_end_deg
     speed_limit_band_radps: float = 0.0  # not in the thesis: the drive with the motion fades linearly to zero over this band below speed_limit_radps, as the envelope fades at the no-load speed; 0 = cut at the limit, which chatters (one 1 ms step of drive spins a light foot 1 rad/s past it)
     implicit_brake: bool = False  # not in the thesis: brake past the speed limit as joint damping, which MuJoCo's Euler integrator treats implicitly (stable at any damping), capped at the motor's peak torque; off = a torque from the step's starting speed, which makes the light feet oscillate above about 10 Nms/rad at 5 ms
 
     #: the values that switch the firmware limits off (train.firmware_from_steps trains on them first)
     FIRMWARE_OFF: ClassVar[dict] = {"speed_limit_radps": None, "soft_end_deg": None, "speed_limit_band_radps": 0.0,
-                                    "soft_end_deg_by_joint": dict.fromkeys(JOINT_KINDS)}
+                                    "soft_end_deg_by_joint": dict.fromkeys(JOINT_KINDS), "soft_end_band_deg": 0.0}
 
     @property
     def has_firmware(self) -> bool:
@@ -178,6 +179,10 @@ class FirmwareLimits:
       (``limit_stiffness`` per rad of depth, ``limit_damping`` per rad/s toward the end) pushes
       back. A joint that starts at an end (the knee at -2 deg) is pushed there only past the end.
       ``soft_end_deg_by_joint`` gives one kind of joint (``JOINT_KINDS``) its own depth instead.
+      The cut at the soft end is a switch in the joint angle: a joint pushed into it crosses it back
+      and forth every few physics steps (full drive outside, spring inside), which E4 reads as
+      shaking. With ``soft_end_band_deg`` the drive toward the end fades linearly to zero over that
+      band outside the soft end instead, so the joint comes to rest on it.
     * past ``speed_limit_radps`` the command with the motion is cut to zero and ``limit_damping``
       per rad/s of excess brakes it; gravity and impacts can still spin a joint past the limit.
       With ``speed_limit_band_radps`` the command with the motion fades linearly to zero over that
@@ -204,6 +209,10 @@ class FirmwareLimits:
         if unknown:
             raise ValueError(f"env.motor.soft_end_deg_by_joint: unknown joint kind(s) {unknown}; valid kinds: "
                              f"{list(JOINT_KINDS)}")
+        if cfg.soft_end_band_deg < 0 or (cfg.soft_end_band_deg > 0 and cfg.soft_end_deg is None):
+            raise ValueError(f"env.motor.soft_end_band_deg must be >= 0, and needs env.motor.soft_end_deg (the soft ends "
+                             f"it fades the drive toward) set; got {cfg.soft_end_band_deg} with soft_end_deg "
+                             f"{cfg.soft_end_deg}")
         if by_joint and cfg.soft_end_deg is None:
             raise ValueError("env.motor.soft_end_deg_by_joint needs env.motor.soft_end_deg (the other joints' soft "
                              f"ends) set; got soft_end_deg null and soft_end_deg_by_joint {by_joint}")
@@ -230,6 +239,7 @@ class FirmwareLimits:
         self.low, self.high = np.tile(ranges[:, 0], (num_envs, 1)), np.tile(ranges[:, 1], (num_envs, 1))
         self.implicit = bool(cfg.implicit_brake) and self.speed is not None
         self.band = float(cfg.speed_limit_band_radps)
+        self.end_band = np.radians(float(cfg.soft_end_band_deg))
         self.gear = gear
         self.damping = np.zeros((num_envs, len(gear)))  # implicit brake: joint damping (Nms/rad) this physics step
         self.bias = np.zeros((num_envs, len(gear)))  # and the torque (Nm) that makes it brake the excess only
@@ -246,6 +256,11 @@ class FirmwareLimits:
         """The command of fall ``env`` within the limits, at joint angles ``q`` and speeds ``qd``."""
         if self.end is not None:
             over_hi, over_lo = q - self.high[env], self.low[env] - q
+            if self.end_band > 0:  # fade the drive toward an end over the band outside its soft end
+                lo, hi = self.ranges[:, 0], self.ranges[:, 1]  # not where a joint starts at the end (no soft end there)
+                fade_hi = np.where(self.high[env] < hi, np.clip(-over_hi / self.end_band, 0.0, 1.0), 1.0)
+                fade_lo = np.where(self.low[env] > lo, np.clip(-over_lo / self.end_band, 0.0, 1.0), 1.0)
+                command = command * np.where(command > 0, fade_hi, fade_lo)
             push_hi = np.minimum(command, 0.0) - self.k * over_hi - self.d * np.maximum(qd, 0.0)
             push_lo = np.maximum(command, 0.0) + self.k * over_lo + self.d * np.maximum(-qd, 0.0)
             command = np.where(over_hi > 0, push_hi, np.where(over_lo > 0, push_lo, command))
