@@ -146,7 +146,7 @@ class AgentConfig:
 @dataclass
 class TrainConfig:
     steps: int = 5000  # environment steps (transitions, summed over parallel falls); a fall task ends at the first episode boundary at or past it, as time_limit_min does, so the last validation and checkpoint see whole episodes
-    time_limit_min: Optional[float] = None  # also stop (at an episode boundary) so that the run, its last episode and last validation included, ends by this much wall-clock (the closing validation and checkpoint reserved at their measured durations), counted over the whole run across resumes (a 55-minute run resumed for 50 more: 105)
+    time_limit_min: Optional[float] = None  # also stop (at an episode boundary) so that the run, its last episode and last validation included, ends by this much wall-clock (reserved as measured: the latest episode and checkpoint, the slowest validation), counted over the whole run across resumes (a 55-minute run resumed for 50 more: 105)
     init_random_steps: int = 1000  # uniformly random actions before the policy acts (Table 1)
     steps_per_batch: int = 10  # control steps per collector batch (x num_envs transitions)
     updates_per_step: float = 1.0  # SAC updates per environment step (Table 1: one)
@@ -545,14 +545,13 @@ def validate(cfg: Any) -> None:
     positive("env.motor.speed_limit_band_radps", e.motor.speed_limit_band_radps, strict=False)
     positive("env.motor.limit_stiffness_nm_per_rad", e.motor.limit_stiffness_nm_per_rad, strict=False)
     positive("env.motor.limit_damping_nms_per_rad", e.motor.limit_damping_nms_per_rad, strict=False)
-    if (e.motor.soft_end_deg is not None or e.motor.get("soft_end_band_deg", 0.0)
-            or any(deg is not None for deg in e.motor.get("soft_end_deg_by_joint", {}).values())):
-        # the soft ends against each joint's range: the firmware's own checks (safefall/simulation/actuation.py), at start-up
-        ranges = np.radians(list(joint_ranges_deg(ACTUATED_JOINTS).values()))
-        try:
-            FirmwareLimits(1, ranges, np.ones(len(ACTUATED_JOINTS)), as_dataclass(MotorConfig, e.motor))
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+    # the firmware limits against each joint's range: the firmware's own checks (safefall/simulation/actuation.py), at
+    # start-up; the env builds FirmwareLimits whatever is set, so every env.motor value it refuses is refused here
+    ranges = np.radians(list(joint_ranges_deg(ACTUATED_JOINTS).values()))
+    try:
+        FirmwareLimits(1, ranges, np.ones(len(ACTUATED_JOINTS)), as_dataclass(MotorConfig, e.motor))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     sp = e.setpoint
     positive("env.setpoint.margin_deg", sp.margin_deg, strict=False)
     if sp.margin_deg * 2 >= narrowest:
